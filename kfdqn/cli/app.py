@@ -1,0 +1,71 @@
+"""The `kfdqn` command line: one Typer app, thin commands, one error boundary.
+
+Each command lives in its own module under `kfdqn.cli` and exposes `register(app)`.
+Command modules import heavy libraries (torch, gymnasium, pybullet) inside the command
+function, so that `kfdqn lint` starts fast.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+
+import click
+import typer
+
+from kfdqn.errors import DiagnosticsError, KfdqnError
+
+app = typer.Typer(
+    name="kfdqn",
+    help="Knowledge guided fuzzy deep Q-learning: lint, plot, train and export .kfr rules.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+# Every command module; each defines register(app).
+COMMAND_MODULES: tuple[str, ...] = ()
+
+for _module in COMMAND_MODULES:
+    importlib.import_module(f"kfdqn.cli.{_module}").register(app)
+
+
+def _print_error(error: KfdqnError) -> None:
+    if isinstance(error, DiagnosticsError) and error.diagnostics:
+        from kfdqn.dsl.diagnostics import render_text
+
+        sys.stderr.write(render_text(error.diagnostics, error.sources))
+    sys.stderr.write(f"error: {error.message}\n")
+    if error.hint:
+        sys.stderr.write(f"  hint: {error.hint}\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script. Known errors become a message and an exit
+    code; unknown ones keep their traceback (they are bugs). KFDQN_DEBUG=1 shows the
+    traceback of known errors too."""
+    command = typer.main.get_command(app)
+    try:
+        command.main(args=argv, prog_name="kfdqn", standalone_mode=False)
+    except KfdqnError as error:
+        if os.environ.get("KFDQN_DEBUG"):
+            raise
+        _print_error(error)
+        return error.exit_code
+    except click.exceptions.Exit as done:
+        return done.exit_code
+    except click.exceptions.Abort:
+        sys.stderr.write("aborted\n")
+        return 130
+    except click.ClickException as error:
+        error.show()
+        return error.exit_code
+    except KeyboardInterrupt:
+        sys.stderr.write("interrupted\n")
+        return 130
+    return 0
+
+
+def run() -> None:
+    sys.exit(main())

@@ -1,0 +1,342 @@
+"""Typed syntax tree of a `.kfr` knowledge file.
+
+Every node is a frozen dataclass. Source positions (`span`) and the literal text of
+numbers are carried for diagnostics and for the exporter, but they take no part in
+equality: two trees that say the same thing compare equal however they were laid out,
+which is what `loads(dumps(tree)) == tree` relies on.
+
+This module is the contract between the parser, the checks, the compiler and the
+exporter. It imports nothing heavy (no torch, no gymnasium, no lark).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Union
+
+# ---------------------------------------------------------------------------
+# Positions
+
+
+@dataclass(frozen=True)
+class Span:
+    """A region of the source text.
+
+    `line`/`column` are 1-based and point at the first character; `end_line`/`end_column`
+    point one past the last character (so a one-character token at column 5 ends at 6).
+    `start`/`end` are 0-based character offsets into the decoded text (after a BOM is
+    removed), used by the exporter to patch the original text in place.
+    """
+
+    line: int
+    column: int
+    end_line: int
+    end_column: int
+    start: int
+    end: int
+
+
+NO_SPAN = Span(0, 0, 0, 0, 0, 0)
+"""The span of a node made in code rather than parsed."""
+
+
+def _span_field() -> Span:
+    return field(default=NO_SPAN, compare=False, repr=False)
+
+
+# ---------------------------------------------------------------------------
+# Leaves
+
+
+@dataclass(frozen=True)
+class Name:
+    """An identifier as written, e.g. an input, set, action or term name."""
+
+    text: str
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class Number:
+    """A numeric literal. `text` is what the author wrote (kept for layout-preserving
+    output); `value` is what it means."""
+
+    value: float
+    text: str = field(default="", compare=False)
+    span: Span = _span_field()
+
+
+# ---------------------------------------------------------------------------
+# Input expressions: what an input reads from the observation vector
+
+
+@dataclass(frozen=True)
+class ObsIndex:
+    """`obs[i]`"""
+
+    index: int
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class ObsSlice:
+    """`obs[a:b]` (Python slice semantics; either bound may be omitted). Only valid as
+    the argument of a feature."""
+
+    start: int | None
+    stop: int | None
+    span: Span = _span_field()
+
+
+FeatureFunc = Literal["min", "max", "mean"]
+
+
+@dataclass(frozen=True)
+class Feature:
+    """`min(obs[a:b])`, `max(...)`, `mean(...)`: a reduction over a slice."""
+
+    func: FeatureFunc
+    arg: ObsSlice
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class Abs:
+    """`abs(EXPR)`"""
+
+    arg: InputExpr
+    span: Span = _span_field()
+
+
+InputExpr = Union[ObsIndex, Feature, Abs]
+
+
+# ---------------------------------------------------------------------------
+# Declarations
+
+MembershipKind = Literal["gaussian", "triangle", "trapezoid", "sigmoid"]
+
+MEMBERSHIP_PARAMS: dict[str, tuple[str, ...]] = {
+    "gaussian": ("center", "sigma"),
+    "triangle": ("a", "b", "c"),
+    "trapezoid": ("a", "b", "c", "d"),
+    "sigmoid": ("center", "slope"),
+}
+"""The parameter names of each membership function, in positional order."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One argument of a membership function; `name` is set when written as a keyword
+    argument (`sigma=0.07`)."""
+
+    value: Number
+    name: Name | None = None
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class MembershipFn:
+    """`gaussian(c, sigma)` and friends. `kind_span` covers the function's name."""
+
+    kind: MembershipKind
+    params: tuple[Param, ...]
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class SetDef:
+    """`left = gaussian(-0.1, 0.07)` inside an input block. `learned` marks a set whose
+    parameters were written back by training (`left = learned gaussian(...)`)."""
+
+    name: Name
+    mf: MembershipFn
+    learned: bool = False
+    comments: tuple[str, ...] = ()
+    trailing_comment: str | None = None
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class Header:
+    """`knowledge NAME [for ENV_ID]`"""
+
+    name: Name
+    env: Name | None = None
+    comments: tuple[str, ...] = ()
+    trailing_comment: str | None = None
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class Option:
+    """`option NAME = VALUE`, a file-wide setting (e.g. `option or = max`)."""
+
+    name: Name
+    value: Name
+    comments: tuple[str, ...] = ()
+    trailing_comment: str | None = None
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class Input:
+    """`input NAME = EXPR in [LO, HI] { SET = MF ... }`"""
+
+    name: Name
+    expr: InputExpr
+    lo: Number
+    hi: Number
+    sets: tuple[SetDef, ...]
+    comments: tuple[str, ...] = ()
+    trailing_comment: str | None = None
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class OutputTerm:
+    """`large = 1.0` inside an output block."""
+
+    name: Name
+    value: Number
+    comments: tuple[str, ...] = ()
+    trailing_comment: str | None = None
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class OutputBlock:
+    """`output { TERM = NUMBER ... default TERM }`; also the body of an action that
+    declares its own terms."""
+
+    terms: tuple[OutputTerm, ...]
+    default: Name | None = None
+    comments: tuple[str, ...] = ()
+    trailing_comment: str | None = None
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class Action:
+    """`action NAME = INDEX [{ own output terms }]`"""
+
+    name: Name
+    index: int
+    terms: OutputBlock | None = None
+    comments: tuple[str, ...] = ()
+    trailing_comment: str | None = None
+    span: Span = _span_field()
+    index_span: Span = _span_field()
+
+
+# ---------------------------------------------------------------------------
+# Rules
+
+Hedge = Literal["very", "somewhat"]
+
+
+@dataclass(frozen=True)
+class Is:
+    """`INPUT IS [NOT] [HEDGE ...] SET`. Hedges apply innermost-last as written:
+    `very somewhat left` = very(somewhat(left))."""
+
+    input: Name
+    set: Name
+    hedges: tuple[Hedge, ...] = ()
+    negated: bool = False
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class Not:
+    """`NOT (A)`"""
+
+    operand: Antecedent
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class And:
+    """`A AND B AND ...` (two or more operands, flattened)."""
+
+    operands: tuple[Antecedent, ...]
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class Or:
+    """`A OR B OR ...` (two or more operands, flattened). AND binds tighter."""
+
+    operands: tuple[Antecedent, ...]
+    span: Span = _span_field()
+
+
+Antecedent = Union[Is, Not, And, Or]
+
+
+@dataclass(frozen=True)
+class Consequent:
+    """`ACTION IS TERM` or the learned form `ACTION IS TERM @ VALUE`, where TERM is the
+    nearest declared term and VALUE the exact learned score (it wins over the term's
+    number when present)."""
+
+    action: Name
+    term: Name
+    value: Number | None = None
+    span: Span = _span_field()
+
+
+@dataclass(frozen=True)
+class Rule:
+    """`[rule NAME:] IF ANTECEDENT THEN CONSEQUENT [AND CONSEQUENT ...] [WITH WEIGHT]`"""
+
+    antecedent: Antecedent
+    consequents: tuple[Consequent, ...]
+    name: Name | None = None
+    weight: Number | None = None
+    comments: tuple[str, ...] = ()
+    trailing_comment: str | None = None
+    span: Span = _span_field()
+
+
+Item = Union[Header, Option, Input, Action, OutputBlock, Rule]
+
+
+@dataclass(frozen=True)
+class KnowledgeFile:
+    """A whole `.kfr` file: its items in the author's order, and comments after the last
+    item."""
+
+    items: tuple[Item, ...]
+    trailing_comments: tuple[str, ...] = ()
+    span: Span = _span_field()
+
+    @property
+    def header(self) -> Header | None:
+        return next((i for i in self.items if isinstance(i, Header)), None)
+
+    @property
+    def options(self) -> tuple[Option, ...]:
+        return tuple(i for i in self.items if isinstance(i, Option))
+
+    @property
+    def inputs(self) -> tuple[Input, ...]:
+        return tuple(i for i in self.items if isinstance(i, Input))
+
+    @property
+    def actions(self) -> tuple[Action, ...]:
+        return tuple(i for i in self.items if isinstance(i, Action))
+
+    @property
+    def output(self) -> OutputBlock | None:
+        return next((i for i in self.items if isinstance(i, OutputBlock)), None)
+
+    @property
+    def rules(self) -> tuple[Rule, ...]:
+        return tuple(i for i in self.items if isinstance(i, Rule))
+
+
+def rule_label(rule: Rule, index: int) -> str:
+    """How a rule is named in messages and exports: its own name, or `#k` where k is its
+    0-based position among the file's rules (the column of θ it owns)."""
+    return rule.name.text if rule.name is not None else f"#{index}"
