@@ -1,15 +1,21 @@
 """The project's own environments, by name.
 
 Registration uses string entry points, so importing this module (or registering) does
-not import PyBullet; the env module is imported only when an env is built. Gymnasium
-also finds these through the `gymnasium.envs` entry point in pyproject.toml, so
-`gymnasium.make("robot-goal")` works once kfdqn is installed.
+not import PyBullet; the env module is imported only when an env is built.
+
+Gymnasium 1.x no longer loads `gymnasium.envs` entry-point plugins, so the entry point
+in pyproject.toml alone does not register anything: `import kfdqn.envs` (or any
+`kfdqn.envs.*` module) calls `register_envs()`, and `kfdqn.envs.lookup.make_env` does
+too. After that `gymnasium.make("robot-goal")` works; `gymnasium.make("kfdqn.envs:robot-goal")`
+works without any prior import.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Any
+
+_ROBOT_ENTRY_POINT = "kfdqn.envs.robots.env:RobotNavEnv"
 
 
 @dataclass(frozen=True)
@@ -21,10 +27,42 @@ class ProjectEnv:
     description: str
     max_episode_steps: int | None = None
     kwargs: dict[str, Any] = field(default_factory=dict)
+    observation: str = ""
+    """Short human description of the observation vector (for `kfdqn envs`)."""
+    actions: tuple[str, ...] = ()
+    """Action names in index order (for `kfdqn envs`)."""
 
 
-PROJECT_ENVS: dict[str, ProjectEnv] = {}
-"""Filled by the robot env package (kfdqn.envs.robots) declarations below."""
+_ROBOT_OBS = (
+    "float32 (93,): [0:90] lidar ranges in m (360 deg, ray i at (i-45)*4 deg, 0..3.5), "
+    "[90] angle to target rad (+ = left), [91] distance to target m, [92] previous action"
+)
+_ROBOT_ACTIONS = ("turn_left", "turn_right", "forward")
+
+# The robot envs truncate by themselves at `max_steps` (a constructor kwarg, default
+# 300) rather than through Gymnasium's TimeLimit wrapper, so that the final `info`
+# carries the trajectory also when time runs out; hence max_episode_steps=None here.
+PROJECT_ENVS: dict[str, ProjectEnv] = {
+    "robot-goal": ProjectEnv(
+        id="robot-goal",
+        entry_point=_ROBOT_ENTRY_POINT,
+        description="PyBullet mobile robot reaching a target in an empty walled arena "
+        "(paper section 5.5, Env1).",
+        kwargs={"n_obstacles": 0},
+        observation=_ROBOT_OBS,
+        actions=_ROBOT_ACTIONS,
+    ),
+    "robot-obstacle": ProjectEnv(
+        id="robot-obstacle",
+        entry_point=_ROBOT_ENTRY_POINT,
+        description="PyBullet mobile robot reaching a target past box and capsule "
+        "obstacles laid out per episode (paper section 5.5, Env2).",
+        kwargs={"n_obstacles": 6},
+        observation=_ROBOT_OBS,
+        actions=_ROBOT_ACTIONS,
+    ),
+}
+"""Every env the project ships, by id."""
 
 
 def register_envs() -> None:
