@@ -1,0 +1,132 @@
+"""Every constant of the robot envs, with its unit and why it has its value.
+
+The paper (section 5.5) fixes the MDP's shape — 90 lidar ranges + (angle, distance) to
+the target + the previous action, three actions, reward eq. 35 — but not the numbers.
+The values below are ours; each is a keyword argument of the env, so
+`gymnasium.make("robot-obstacle", r_collision=-50.0, n_obstacles=4)` changes it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+from kfdqn.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class RobotEnvConfig:
+    """Geometry, kinematics, sensor, task and reward constants of a robot env."""
+
+    # --- arena -------------------------------------------------------------------
+    arena_size: float = 6.0
+    """Inner side of the square walled arena, m (walls at +-arena_size/2)."""
+    wall_height: float = 0.5
+    """Height of the walls and obstacles, m (above the lidar's scan plane)."""
+
+    # --- robot and kinematics --------------------------------------------------------
+    robot_radius: float = 0.15
+    """Radius of the robot's round body, m (a small differential-drive base)."""
+    dt: float = 0.2
+    """Control period, s: one env step integrates the action over dt."""
+    forward_speed: float = 0.5
+    """Linear speed of action 2 (forward), m/s: 0.1 m per step by default."""
+    turn_rate: float = 1.3
+    """Yaw rate of actions 0 (left, +) and 1 (right, -), rad/s: ~15 deg per step."""
+    turn_forward_speed: float = 0.1
+    """Linear speed while turning, m/s: a turn is a tight arc (2 cm/step), like a
+    differential drive with one wheel slower, so that a turning robot keeps moving."""
+
+    # --- lidar ---------------------------------------------------------------------
+    n_rays: int = 90
+    """Lidar rays, evenly over 360 deg; ray i points at (i - n_rays/2) * 360/n_rays deg
+    from the heading (counter-clockwise positive), so ray n_rays/2 looks straight ahead
+    and ray 0 straight back."""
+    lidar_range: float = 3.5
+    """Maximum range, m; ranges are metres from the robot centre, clipped to it."""
+    lidar_height: float = 0.15
+    """Height of the scan plane above the floor, m."""
+    lidar_noise: float = 0.0
+    """Std of Gaussian range noise, m (0 = off); drawn from the env's seeded RNG."""
+
+    # --- task ----------------------------------------------------------------------
+    n_obstacles: int = 0
+    """Obstacles per episode (0 for robot-goal, 6 for robot-obstacle): boxes and
+    upright capsules, laid out from the env's RNG at every reset."""
+    n_blocking: int = 2
+    """How many of the obstacles stand on the straight start-target segment (within
+    0.15 m of it, 30-70 % of the way), so that driving straight at the target hits them;
+    the others are placed anywhere."""
+    obstacle_min_size: float = 0.15
+    """Smallest obstacle half-width / radius, m."""
+    obstacle_max_size: float = 0.35
+    """Largest obstacle half-width / radius, m."""
+    min_start_goal_distance: float = 2.0
+    """Start and target are drawn at least this far apart, m."""
+    clearance: float = 0.35
+    """Free space kept around start and target (beyond obstacle surfaces and walls), m;
+    larger than CTH so no episode starts in a collision or targets an unreachable spot."""
+    max_steps: int = 300
+    """Step limit; reaching it truncates the episode (truncated=True, not terminated).
+    About 3x the steps of the longest straight drive (7.5 m at 0.1 m per step)."""
+
+    # --- reward (paper eq. 35) ---------------------------------------------------------
+    rth: float = 0.3
+    """RTH, reach threshold, m: distance to the target below it ends the episode."""
+    cth: float = 0.25
+    """CTH, collision threshold, m, compared with the nearest lidar range (measured
+    from the centre, so it includes robot_radius: 0.15 m body + 0.10 m margin)."""
+    r_reach: float = 100.0
+    """r_reach: reward on reaching the target (terminates, success)."""
+    r_collision: float = -100.0
+    """r_collision: reward when the nearest range falls below CTH (terminates)."""
+    p_r: float = 10.0
+    """p_r: reward per metre of progress towards the target, (d_{t-1} - d_t) * p_r."""
+    r_o: float = -0.1
+    """r_o: reward added on every other step (a small cost of time)."""
+
+    # --- rendering -----------------------------------------------------------------
+    render_width: int = 320
+    """rgb_array frame width, px."""
+    render_height: int = 320
+    """rgb_array frame height, px."""
+
+    def __post_init__(self) -> None:
+        positive = ("arena_size", "wall_height", "robot_radius", "dt", "forward_speed",
+                    "turn_rate", "lidar_range", "lidar_height", "rth", "cth",
+                    "obstacle_min_size", "obstacle_max_size")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"robot env: {name} must be > 0, got {getattr(self, name)}")
+        if self.n_rays < 1 or self.max_steps < 1 or self.n_obstacles < 0 or self.n_blocking < 0:
+            raise ConfigError("robot env: n_rays and max_steps must be >= 1, "
+                              "n_obstacles, n_blocking >= 0")
+        if self.obstacle_min_size > self.obstacle_max_size:
+            raise ConfigError("robot env: obstacle_min_size must be <= obstacle_max_size")
+        if self.cth <= self.robot_radius:
+            raise ConfigError(
+                f"robot env: cth ({self.cth}) must exceed robot_radius ({self.robot_radius})",
+                hint="lidar ranges are measured from the robot centre")
+        if self.turn_forward_speed < 0 or self.lidar_noise < 0:
+            raise ConfigError("robot env: turn_forward_speed and lidar_noise must be >= 0")
+        if self.lidar_height >= self.wall_height:
+            raise ConfigError("robot env: lidar_height must be below wall_height")
+        if self.min_start_goal_distance >= self.arena_size * math.sqrt(2) - 2 * self.clearance:
+            raise ConfigError("robot env: min_start_goal_distance does not fit the arena")
+
+    @property
+    def half(self) -> float:
+        """Half the arena side: walls' inner faces at +-half."""
+        return self.arena_size / 2
+
+    @property
+    def max_distance(self) -> float:
+        """The largest possible robot-target distance (the arena diagonal), m."""
+        return self.arena_size * math.sqrt(2)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def field_names(cls) -> list[str]:
+        return [f.name for f in fields(cls)]
