@@ -1,0 +1,134 @@
+"""Where the jobs run: worker processes on this machine, or Ray tasks.
+
+Both take the same jobs and the same job function and report through the same two
+callbacks, so the results do not depend on the backend: a job's numbers come from its
+config and seed alone, never from which worker ran it or in which order.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import traceback
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from typing import Any
+
+from kfdqn.bench.plan import RunJob
+from kfdqn.errors import KfdqnError, UsageError
+
+JobFunction = Callable[[RunJob], dict[str, Any]]
+
+
+@dataclass
+class JobResult:
+    job: RunJob
+    outcome: dict[str, Any] | None = None
+    error: str | None = None
+    """One-line reason when the job failed (a user error's message, or the exception)."""
+    detail: str | None = None
+    """The traceback of an unexpected failure (kept in results.json)."""
+
+
+def _describe(error: BaseException) -> tuple[str, str | None]:
+    if isinstance(error, KfdqnError):
+        return error.message, None
+    detail = "".join(traceback.format_exception(type(error), error, error.__traceback__))
+    return f"{type(error).__name__}: {error}", detail
+
+
+def _init_worker() -> None:
+    # Several jobs share the machine's cores; one thread each avoids oversubscription.
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def run_local(jobs: Sequence[RunJob], job_fn: JobFunction, workers: int,
+              on_start: Callable[[RunJob], None], on_done: Callable[[JobResult], None]
+              ) -> list[JobResult]:
+    """The jobs in `workers` spawned processes (spawn, not fork: no fork of a process
+    that holds torch threads), at most `workers` at once."""
+    if workers < 1:
+        raise UsageError("--workers must be at least 1")
+    results: list[JobResult] = []
+    if not jobs:
+        return results
+    context = multiprocessing.get_context("spawn")
+    # Worker processes are reused across runs (a spawn + torch import costs seconds);
+    # that is safe because train() seeds every RNG it uses from the run's config.
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                               initializer=_init_worker)
+    queue = list(jobs)
+    running: dict[Any, RunJob] = {}
+    try:
+        while queue or running:
+            while queue and len(running) < workers:
+                job = queue.pop(0)
+                running[pool.submit(job_fn, job)] = job
+                on_start(job)
+            finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for future in finished:
+                job = running.pop(future)
+                error = future.exception()
+                if error is None:
+                    result = JobResult(job, outcome=future.result())
+                else:
+                    message, detail = _describe(error)
+                    result = JobResult(job, error=message, detail=detail)
+                results.append(result)
+                on_done(result)
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()
+        raise
+    pool.shutdown(wait=True)
+    return results
+
+
+def run_ray(jobs: Sequence[RunJob], job_fn: JobFunction, workers: int, address: str | None,
+            on_start: Callable[[RunJob], None], on_done: Callable[[JobResult], None]
+            ) -> list[JobResult]:
+    """Each job as a Ray task of one CPU, on the cluster at `address` or on a local Ray
+    instance started for this bench (with `workers` CPUs). Run dirs are paths, so on a
+    cluster OUT must be on storage every node sees."""
+    try:
+        import ray
+    except ImportError as error:
+        raise UsageError("--backend ray needs Ray installed",
+                         hint='pip install "kfdqn[ray]"') from error
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    results: list[JobResult] = []
+    try:
+        # At most as many tasks in flight as the cluster has CPUs, so "running" in the
+        # progress display means running, not queued.
+        in_flight = max(1, int(ray.cluster_resources().get("CPU", workers)))
+        task = ray.remote(num_cpus=1, max_retries=0)(job_fn)
+        queue = list(jobs)
+        pending: dict[Any, RunJob] = {}
+        while queue or pending:
+            while queue and len(pending) < in_flight:
+                job = queue.pop(0)
+                pending[task.remote(job)] = job
+                on_start(job)
+            finished, _ = ray.wait(list(pending), num_returns=1)
+            for ref in finished:
+                job = pending.pop(ref)
+                try:
+                    result = JobResult(job, outcome=ray.get(ref))
+                except ray.exceptions.RayTaskError as error:
+                    cause = getattr(error, "cause", None) or error
+                    message, detail = _describe(cause)
+                    result = JobResult(job, error=message, detail=detail or str(error))
+                results.append(result)
+                on_done(result)
+    finally:
+        if started_here:
+            ray.shutdown()
+    return results

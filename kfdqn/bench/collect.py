@@ -1,0 +1,77 @@
+"""Reading finished run dirs back into figures: per run, then per algorithm over seeds."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from kfdqn.bench.plan import RunJob
+from kfdqn.bench.worker import METRICS_FILE, SUMMARY_FILE, TEST_FILE, read_json
+from kfdqn.metrics.log import has_success_signal, load_metrics
+from kfdqn.metrics.presets import MetricSpec
+from kfdqn.metrics.summary import evaluation_figures, over_seeds, training_figures
+
+
+@dataclass
+class RunRecord:
+    """One run as the report sees it."""
+
+    job: RunJob
+    status: str
+    """"done", "failed" or "unfinished"."""
+    log: list[dict[str, Any]] = field(default_factory=list)
+    figures: dict[str, Any] = field(default_factory=dict)
+    test_episodes: list[dict[str, Any]] = field(default_factory=list)
+    error: str | None = None
+
+
+def episodes_of_test(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """The per-episode dicts of a test result (`evaluate()` / play_episodes output)."""
+    episodes = result.get("episodes")
+    if isinstance(episodes, list) and all(isinstance(e, dict) for e in episodes):
+        return episodes
+    return []
+
+
+def collect_run(job: RunJob, spec: MetricSpec, error: str | None = None) -> RunRecord:
+    run_dir = Path(job.run_dir)
+    if not (run_dir / SUMMARY_FILE).exists():
+        return RunRecord(job, "failed" if error else "unfinished", error=error)
+    log = load_metrics(run_dir / METRICS_FILE)
+    figures = training_figures(log, spec)
+    episodes: list[dict[str, Any]] = []
+    if (run_dir / TEST_FILE).exists():
+        result = read_json(run_dir / TEST_FILE).get("result", {})
+        episodes = episodes_of_test(result)
+        if episodes:
+            figures.update(evaluation_figures(episodes, spec))
+    status = "done" if (run_dir / TEST_FILE).exists() else ("failed" if error else "unfinished")
+    return RunRecord(job, status, log=log, figures=figures, test_episodes=episodes,
+                     error=error)
+
+
+def group_by_label(records: Sequence[RunRecord]) -> dict[str, list[RunRecord]]:
+    """Runs per algorithm / ablation label, in plan order, seeds ascending."""
+    groups: dict[str, list[RunRecord]] = {}
+    for record in records:
+        groups.setdefault(record.job.label, []).append(record)
+    for runs in groups.values():
+        runs.sort(key=lambda r: r.job.seed)
+    return groups
+
+
+def aggregate_groups(groups: dict[str, list[RunRecord]]) -> dict[str, dict[str, Any]]:
+    """Per label: the seeds that finished, those that did not, and every figure's
+    spread over the finished seeds."""
+    table = {}
+    for label, runs in groups.items():
+        finished = [r for r in runs if r.figures]
+        table[label] = {
+            "seeds": [r.job.seed for r in finished],
+            "unfinished_seeds": [r.job.seed for r in runs if not r.figures],
+            "figures": over_seeds([r.figures for r in finished]),
+            "success_signal": any(has_success_signal(r.log) for r in finished),
+        }
+    return table

@@ -1,0 +1,128 @@
+"""What a bench runs: one `RunJob` per (algorithm or ablation, seed), each in its own run
+directory under OUT/runs/. A job is plain, picklable data so that a worker process or a
+Ray task can execute it; its `identity()` is stored in the run dir (`bench_job.json`)
+so that a rerun can tell a run of this bench from a run of a different one.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from kfdqn.errors import UnreadableFileError, UsageError
+
+TRAINED_ALGOS = ("kfdqn", "dqn", "double-dqn", "dueling-dqn", "reinforce", "actor-critic")
+KNOWLEDGE = "knowledge"
+ALGOS = (*TRAINED_ALGOS, KNOWLEDGE)
+NEEDS_RULES = ("kfdqn", KNOWLEDGE)
+
+# The design's four KFDQN ablations; each is a KFDQN run with one part switched off.
+ABLATIONS = ("no-hyas", "no-hyl", "no-update", "no-pretrain")
+
+# Test episodes use env seeds the training never saw: training seeds are small (0..N-1),
+# test seeds are offset far away from them.
+TEST_SEED_OFFSET = 10_000
+
+
+@dataclass(frozen=True)
+class RunJob:
+    """One training run (or, for `knowledge`, one series of episodes of the rules alone)
+    and its test episodes."""
+
+    env_id: str
+    algo: str
+    """The trained algorithm (`kfdqn`, `dqn`, …) or `knowledge`."""
+    seed: int
+    episodes: int | None
+    """Training episodes; None keeps the config's default."""
+    test_episodes: int
+    test_seed: int
+    run_dir: str
+    rules_path: str | None = None
+    rules_sha256: str | None = None
+    """The rules' text digest: editing the rules makes finished runs stale."""
+    ablation: str | None = None
+    """One of ABLATIONS (KFDQN only), or None."""
+    overrides: tuple[str, ...] = field(default_factory=tuple)
+    """`key=value` config settings, as given to `--set`."""
+
+    @property
+    def label(self) -> str:
+        """The name the tables and plots use: the algorithm, or `kfdqn-no-hyas` etc."""
+        return f"{self.algo}-{self.ablation}" if self.ablation else self.algo
+
+    @property
+    def name(self) -> str:
+        return f"{self.label}-seed{self.seed}"
+
+    def identity(self) -> dict:
+        """Everything that decides the run's numbers (not where it lives)."""
+        data = asdict(self)
+        data.pop("run_dir")
+        data["overrides"] = list(self.overrides)
+        return data
+
+
+def parse_algos(text: str) -> list[str]:
+    """`kfdqn,dqn` → ["kfdqn", "dqn"]; an unknown name is a usage error with close names."""
+    names = [part.strip() for part in text.split(",") if part.strip()]
+    if not names:
+        raise UsageError("--algos names no algorithm", hint=f"choose from {', '.join(ALGOS)}")
+    for name in names:
+        if name not in ALGOS:
+            close = difflib.get_close_matches(name, ALGOS, n=3)
+            hint = f"did you mean {', '.join(close)}?" if close else ""
+            raise UsageError(f"unknown algorithm {name!r} in --algos",
+                             hint=f"{hint} choose from {', '.join(ALGOS)}".strip())
+    return list(dict.fromkeys(names))
+
+
+def plan_jobs(*, env_id: str, algos: Sequence[str], seeds: int, out_dir: Path,
+              episodes: int | None, test_episodes: int, rules_path: Path | None,
+              ablations: bool = False, overrides: Sequence[str] = ()) -> list[RunJob]:
+    """Every (algorithm, seed) and, with `ablations`, every (KFDQN ablation, seed).
+    Jobs are ordered seed-major so that an interrupted bench has finished whole seeds
+    of every algorithm rather than all seeds of the first one."""
+    if seeds < 1:
+        raise UsageError("--seeds must be at least 1")
+    if episodes is not None and episodes < 1:
+        raise UsageError("--episodes must be at least 1")
+    variants: list[tuple[str, str | None]] = [(algo, None) for algo in algos]
+    if ablations:
+        variants += [("kfdqn", ablation) for ablation in ABLATIONS]
+    if rules_path is None and any(algo in NEEDS_RULES for algo, _ in variants):
+        raise UsageError("kfdqn and knowledge need rules: give --rules PATH",
+                         hint="or leave kfdqn, knowledge and --ablations out of the bench")
+    digest = _digest(rules_path) if rules_path is not None else None
+    runs_dir = Path(out_dir) / "runs"
+    jobs = []
+    for seed in range(seeds):
+        for algo, ablation in variants:
+            uses_rules = algo in NEEDS_RULES
+            job = RunJob(
+                env_id=env_id, algo=algo, seed=seed, episodes=episodes,
+                test_episodes=test_episodes, test_seed=TEST_SEED_OFFSET + seed,
+                run_dir="", rules_path=str(rules_path) if uses_rules else None,
+                rules_sha256=digest if uses_rules else None,
+                ablation=ablation, overrides=tuple(overrides),
+            )
+            jobs.append(_with_run_dir(job, runs_dir / job.name))
+    return jobs
+
+
+def _digest(path: Path) -> str:
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError as error:
+        raise UnreadableFileError(f"cannot read {path}: {error.strerror or error}",
+                                  hint="--rules takes a .kfr file") from error
+
+
+def _with_run_dir(job: RunJob, run_dir: Path) -> RunJob:
+    data = asdict(job)
+    data["run_dir"] = str(run_dir)
+    data["overrides"] = tuple(job.overrides)
+    return RunJob(**data)

@@ -1,0 +1,167 @@
+"""`run_bench`: plan the runs, skip finished ones, run the rest on a backend with a
+progress display, then collect figures and write the report."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from kfdqn.bench.backends import JobFunction, JobResult, run_local, run_ray
+from kfdqn.bench.collect import aggregate_groups, collect_run, group_by_label
+from kfdqn.bench.plan import KNOWLEDGE, TEST_SEED_OFFSET, RunJob, plan_jobs
+from kfdqn.bench.report import write_plots, write_results
+from kfdqn.bench.worker import build_config, check_identity, execute_job, run_state
+from kfdqn.errors import UsageError
+from kfdqn.metrics.presets import spec_for
+
+
+@dataclass
+class BenchOptions:
+    env_id: str
+    algos: Sequence[str]
+    out_dir: Path
+    rules_path: Path | None = None
+    seeds: int = 10
+    episodes: int | None = None
+    test_episodes: int = 100
+    ablations: bool = False
+    workers: int = 2
+    backend: str = "local"
+    address: str | None = None
+    overrides: Sequence[str] = field(default_factory=tuple)
+    command: str = ""
+
+
+@dataclass
+class BenchOutcome:
+    results: dict[str, Any]
+    skipped: list[str]
+    ran: list[str]
+    failed: list[JobResult]
+
+
+def run_bench(options: BenchOptions, *, job_fn: JobFunction = execute_job,
+              progress: bool = True) -> BenchOutcome:
+    """Run the bench described by `options` and write OUT/results.{md,json} and plots.
+    `job_fn` executes one job in a worker; production uses `execute_job` (the real
+    training), tests may pass another importable function."""
+    if options.backend not in ("local", "ray"):
+        raise UsageError(f"unknown backend {options.backend!r}", hint="use local or ray")
+    if options.address and options.backend != "ray":
+        raise UsageError("--address only applies to --backend ray")
+    if options.test_episodes < 1:
+        raise UsageError("--test-episodes must be at least 1")
+    started = time.perf_counter()
+    out_dir = Path(options.out_dir)
+    jobs = plan_jobs(env_id=options.env_id, algos=options.algos, seeds=options.seeds,
+                     out_dir=out_dir, episodes=options.episodes,
+                     test_episodes=options.test_episodes, rules_path=options.rules_path,
+                     ablations=options.ablations, overrides=options.overrides)
+    _check_before_running(options.env_id, jobs)
+    todo = [job for job in jobs if run_state(job) != "done"]
+    skipped = [job.name for job in jobs if run_state(job) == "done"]
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    display = _Progress(len(jobs), len(skipped), enabled=progress)
+    with display:
+        if options.backend == "local":
+            results = run_local(todo, job_fn, options.workers, display.started,
+                                display.finished)
+        else:
+            results = run_ray(todo, job_fn, options.workers, options.address,
+                              display.started, display.finished)
+    failed = [r for r in results if r.error is not None]
+    errors = {r.job.name: r.error for r in failed}
+
+    spec = spec_for(options.env_id)
+    records = [collect_run(job, spec, errors.get(job.name)) for job in jobs]
+    groups = group_by_label(records)
+    aggregated = aggregate_groups(groups)
+    plot_paths = write_plots(out_dir, groups, spec, options.env_id)
+    settings = {
+        "command": options.command, "env_id": options.env_id, "algos": list(options.algos),
+        "ablations": options.ablations, "seeds": options.seeds,
+        "episodes": options.episodes, "test_episodes": options.test_episodes,
+        "test_seed_offset": TEST_SEED_OFFSET,
+        "rules": str(options.rules_path) if options.rules_path else None,
+        "rules_sha256": next((j.rules_sha256 for j in jobs if j.rules_sha256), None),
+        "overrides": list(options.overrides), "backend": options.backend,
+        "workers": options.workers, "address": options.address,
+    }
+    results_data = write_results(out_dir, settings=settings, spec=spec, groups=groups,
+                                 aggregated=aggregated, plot_paths=plot_paths,
+                                 wall_time=time.perf_counter() - started)
+    return BenchOutcome(results_data, skipped, [r.job.name for r in results], failed)
+
+
+def _check_before_running(env_id: str, jobs: Sequence[RunJob]) -> None:
+    """Fail on bad input once, before any worker starts, rather than once per run: an
+    unknown env, a bad --set, a run dir of another bench."""
+    from kfdqn.envs.lookup import make_env
+
+    make_env(env_id).close()
+    for job in jobs:
+        check_identity(job)
+        if job.algo != KNOWLEDGE:
+            build_config(job)
+
+
+class _Progress:
+    """Runs done / running / left on stderr (rich); silent when disabled."""
+
+    def __init__(self, total: int, already_done: int, enabled: bool) -> None:
+        self.total = total
+        self.done = already_done
+        self.failed = 0
+        self.running: list[str] = []
+        self.enabled = enabled
+        self._progress = None
+        self._task = None
+
+    def __enter__(self) -> _Progress:
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self._progress = Progress(
+                TextColumn("[bold]bench[/bold]"), BarColumn(),
+                TextColumn("{task.fields[status]}"), TimeElapsedColumn(),
+                console=Console(stderr=True), transient=False)
+            self._progress.__enter__()
+            self._task = self._progress.add_task("bench", total=self.total,
+                                                 completed=self.done, status="")
+            self._refresh()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._progress is not None:
+            self._refresh()
+            self._progress.__exit__(*exc)
+
+    def started(self, job: RunJob) -> None:
+        self.running.append(job.name)
+        self._refresh()
+
+    def finished(self, result: JobResult) -> None:
+        self.running.remove(result.job.name)
+        self.done += 1
+        if result.error is not None:
+            self.failed += 1
+            if self._progress is not None:
+                self._progress.console.print(
+                    f"[red]run {result.job.name} failed:[/red] {result.error}")
+        self._refresh()
+
+    def _refresh(self) -> None:
+        if self._progress is None:
+            return
+        left = self.total - self.done - len(self.running)
+        status = f"{self.done}/{self.total} done, {len(self.running)} running, {left} left"
+        if self.failed:
+            status += f", {self.failed} failed"
+        if self.running:
+            status += f" · {', '.join(self.running[:4])}"
+        self._progress.update(self._task, completed=self.done, status=status)

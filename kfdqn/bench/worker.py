@@ -1,0 +1,209 @@
+"""Executing one `RunJob` inside a worker process (or a Ray task).
+
+A run dir moves through three states, each marked by a file, which is what makes a
+bench resumable:
+- `bench_job.json` — the job's identity, written first;
+- `summary.json` — training finished (written by `train()`; for `knowledge` by us);
+- `test.json` — the test episodes on unseen seeds are done.
+A rerun skips a run with both files, only tests a run with a summary, and resumes an
+unfinished one from its last checkpoint (`train(..., resume=True)`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from kfdqn.bench.plan import KNOWLEDGE, RunJob
+from kfdqn.errors import UsageError
+
+JOB_FILE = "bench_job.json"
+SUMMARY_FILE = "summary.json"
+TEST_FILE = "test.json"
+METRICS_FILE = "metrics.jsonl"
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON via a temp file in the same dir and os.replace, so a killed process
+    never leaves a half-written file that reads as finished."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temp_name = tempfile.mkstemp(prefix=f".{path.name}-", dir=path.parent)
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as stream:
+            json.dump(data, stream, indent=2, sort_keys=True)
+            stream.write("\n")
+        os.replace(temp_name, path)
+    finally:
+        if os.path.exists(temp_name):
+            os.unlink(temp_name)
+
+
+def read_json(path: Path) -> Any:
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def run_state(job: RunJob) -> str:
+    """"done" (trained and tested), "tested-missing" (trained), "partial" or "new"."""
+    run_dir = Path(job.run_dir)
+    if (run_dir / SUMMARY_FILE).exists():
+        return "done" if (run_dir / TEST_FILE).exists() else "tested-missing"
+    return "partial" if run_dir.exists() else "new"
+
+
+def check_identity(job: RunJob) -> None:
+    """A run dir written by a different bench (other episodes, overrides, rules…) must
+    not be mixed into this one's results."""
+    path = Path(job.run_dir) / JOB_FILE
+    if not path.exists():
+        return
+    stored = read_json(path)
+    if stored != job.identity():
+        changed = sorted(k for k in set(stored) | set(job.identity())
+                         if stored.get(k) != job.identity().get(k))
+        raise UsageError(
+            f"{job.run_dir} holds a run of a different bench (differs in: "
+            f"{', '.join(changed)})",
+            hint="use another --out, or delete that run dir to redo it",
+        )
+
+
+def build_config(job: RunJob):
+    """The run's TrainConfig: the env's defaults, then `--set`, then the bench's own
+    seed, episodes and ablation (those always win)."""
+    from kfdqn.training.config import apply_overrides, default_config, parse_set_options
+
+    config = default_config(job.env_id, job.algo)
+    config = apply_overrides(config, parse_set_options(list(job.overrides)))
+    config.seed = job.seed
+    if job.episodes is not None:
+        config.episodes = job.episodes
+    config.ablations = [job.ablation] if job.ablation else []
+    return config.validate()
+
+
+def execute_job(job: RunJob, train_fn=None, evaluate_fn=None) -> dict[str, Any]:
+    """Train (or resume) and test one run; returns a small outcome dict. Runs in a
+    fresh process: one torch thread, since the bench runs several jobs side by side.
+    `train_fn` / `evaluate_fn` default to the real `train` and `evaluate`; only tests
+    pass others (to exercise resuming without minutes of training)."""
+    import torch
+
+    torch.set_num_threads(1)
+    started = time.perf_counter()
+    check_identity(job)
+    run_dir = Path(job.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(run_dir / JOB_FILE, job.identity())
+    if job.algo == KNOWLEDGE:
+        _execute_knowledge(job, run_dir)
+    else:
+        _execute_training(job, run_dir, train_fn, evaluate_fn)
+    return {"name": job.name, "seconds": time.perf_counter() - started}
+
+
+def _execute_training(job: RunJob, run_dir: Path, train_fn, evaluate_fn) -> None:
+    if train_fn is None:
+        from kfdqn.training.run import train as train_fn
+    if evaluate_fn is None:
+        from kfdqn.training.evaluate import evaluate as evaluate_fn
+
+    if not (run_dir / SUMMARY_FILE).exists():
+        config = build_config(job)
+        rules = Path(job.rules_path) if job.rules_path else None
+        checkpoints = run_dir / "checkpoints"
+        resume = checkpoints.is_dir() and any(checkpoints.iterdir())
+        if not resume:
+            # Killed before its first checkpoint: nothing to resume, start clean (the
+            # run dir is ours, under OUT/runs/).
+            _clear_run_dir(run_dir)
+        train_fn(config, rules, run_dir, resume=resume, progress=False)
+    if not (run_dir / TEST_FILE).exists():
+        result = evaluate_fn(run_dir, job.test_episodes, job.test_seed)
+        write_json_atomic(run_dir / TEST_FILE, {"seed": job.test_seed, "result": result})
+
+
+def _clear_run_dir(run_dir: Path) -> None:
+    for entry in run_dir.iterdir():
+        if entry.name == JOB_FILE:
+            continue
+        if entry.is_dir():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
+
+
+def _load_knowledge(job: RunJob):
+    from kfdqn.dsl import load_file
+    from kfdqn.dsl.binding import spaces_of
+    from kfdqn.envs.lookup import make_env
+    from kfdqn.fuzzy import compile_knowledge
+
+    env = make_env(job.env_id)
+    try:
+        spaces = spaces_of(env)
+    finally:
+        env.close()
+    tree = load_file(Path(job.rules_path), spaces)
+    return compile_knowledge(tree, n_actions=spaces.n_actions)
+
+
+def _execute_knowledge(job: RunJob, run_dir: Path) -> None:
+    """The rules alone, acting greedily: the 'training' log is `episodes` episodes of
+    play (nothing learns), the test is `test_episodes` more on the unseen seed."""
+    from kfdqn.fuzzy.play import play_episodes
+
+    knowledge = None
+    if not (run_dir / SUMMARY_FILE).exists():
+        from kfdqn.training.config import default_config
+
+        episodes = job.episodes or default_config(job.env_id, "kfdqn").episodes
+        knowledge = _load_knowledge(job)
+        started = time.perf_counter()
+        played = play_episodes(knowledge, job.env_id, episodes, job.seed)
+        seconds = time.perf_counter() - started
+        records = _as_metrics_records(played, seconds)
+        _write_lines_atomic(run_dir / METRICS_FILE, records)
+        write_json_atomic(run_dir / SUMMARY_FILE, {
+            "algo": KNOWLEDGE, "env_id": job.env_id, "seed": job.seed,
+            "episodes": len(records), "wall_time": seconds,
+            "env_steps": records[-1]["env_steps"] if records else 0,
+        })
+    if not (run_dir / TEST_FILE).exists():
+        knowledge = knowledge or _load_knowledge(job)
+        played = play_episodes(knowledge, job.env_id, job.test_episodes, job.test_seed)
+        write_json_atomic(run_dir / TEST_FILE, {"seed": job.test_seed,
+                                                "result": {"episodes": played}})
+
+
+def _as_metrics_records(played: list[dict], seconds: float) -> list[dict]:
+    """play_episodes' dicts in metrics.jsonl's shape. Per-episode wall time is not
+    measured (the episodes run in one call); the last episode carries the total so that
+    throughput is right, the others have null."""
+    records, steps = [], 0
+    for index, episode in enumerate(played):
+        steps += int(episode["length"])
+        records.append({
+            "episode": index, "return": float(episode["return"]),
+            "length": int(episode["length"]), "success": episode.get("success"),
+            "stage": "knowledge", "env_steps": steps, "loss": None,
+            "knowledge_loss": None, "m": None,
+            "wall_time": seconds if index == len(played) - 1 else None,
+        })
+    return records
+
+
+def _write_lines_atomic(path: Path, records: list[dict]) -> None:
+    handle, temp_name = tempfile.mkstemp(prefix=f".{path.name}-", dir=path.parent)
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as stream:
+            for record in records:
+                stream.write(json.dumps(record) + "\n")
+        os.replace(temp_name, path)
+    finally:
+        if os.path.exists(temp_name):
+            os.unlink(temp_name)

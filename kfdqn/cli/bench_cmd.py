@@ -1,0 +1,107 @@
+"""`kfdqn bench`: every (algorithm, seed) as its own training run, then the paper's
+figures over seeds in OUT/results.md, OUT/results.json and PNG plots."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from kfdqn.errors import KfdqnError
+
+# Shipped rules per env, used when --rules is not given (paths in the source tree).
+DEFAULT_RULES = {
+    "CartPole-v0": "cartpole.kfr",
+    "CartPole-v1": "cartpole.kfr",
+    "MountainCar-v0": "mountaincar.kfr",
+    "robot-goal": "goal.kfr",
+    "robot-obstacle": "obstacle.kfr",
+}
+
+
+def _default_rules(env_id: str) -> Path | None:
+    name = DEFAULT_RULES.get(env_id)
+    if name is None:
+        return None
+    path = Path(__file__).resolve().parents[2] / "rules" / name
+    return path if path.is_file() else None
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("bench")
+    def bench_command(
+        env: Annotated[str, typer.Option(
+            "--env", help="Env id (Gymnasium id, module:Class, robot-goal, robot-obstacle).")],
+        rules: Annotated[Path | None, typer.Option(
+            "--rules", help="The .kfr rules for kfdqn and knowledge (default: the shipped "
+            "rules of the env).")] = None,
+        algos: Annotated[str, typer.Option(
+            "--algos", help="Comma-separated: kfdqn, dqn, double-dqn, dueling-dqn, "
+            "reinforce, actor-critic, knowledge.")] = "kfdqn,dqn,double-dqn,dueling-dqn,knowledge",
+        seeds: Annotated[int, typer.Option("--seeds", help="Seeds per algorithm (0…N-1).")] = 10,
+        episodes: Annotated[int | None, typer.Option(
+            "--episodes", help="Training episodes (default: the env's config).")] = None,
+        test_episodes: Annotated[int, typer.Option(
+            "--test-episodes", help="Greedy test episodes per run, on unseen seeds.")] = 100,
+        ablations: Annotated[bool, typer.Option(
+            "--ablations", help="Also run KFDQN without HYAS, HYL, knowledge update, "
+            "pretraining.")] = False,
+        workers: Annotated[int, typer.Option(
+            "--workers", help="Runs at once (local backend; local Ray's CPUs).")] = 2,
+        backend: Annotated[str, typer.Option("--backend", help="local or ray.")] = "local",
+        address: Annotated[str | None, typer.Option(
+            "--address", help="Ray cluster address (default: a local Ray).")] = None,
+        out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("bench"),
+        set_values: Annotated[list[str] | None, typer.Option(
+            "--set", help="Config key=value for every run (repeatable).")] = None,
+        quiet: Annotated[bool, typer.Option("--quiet", help="No progress display.")] = False,
+    ) -> None:
+        """Benchmark algorithms over seeds; rerun the same command to resume."""
+        from kfdqn.bench.plan import NEEDS_RULES, parse_algos
+        from kfdqn.bench.runner import BenchOptions, run_bench
+
+        names = parse_algos(algos)
+        if rules is None and (ablations or any(n in NEEDS_RULES for n in names)):
+            rules = _default_rules(env)
+            if rules is not None:
+                sys.stderr.write(f"using rules {rules}\n")
+        options = BenchOptions(
+            env_id=env, algos=names, out_dir=out, rules_path=rules, seeds=seeds,
+            episodes=episodes, test_episodes=test_episodes, ablations=ablations,
+            workers=workers, backend=backend, address=address,
+            overrides=tuple(set_values or ()),
+        )
+        options.command = _command_line(options)
+        outcome = run_bench(options, progress=not quiet)
+        sys.stderr.write(
+            f"{len(outcome.ran)} runs ran, {len(outcome.skipped)} already finished\n")
+        typer.echo(str(out / "results.md"))
+        if outcome.failed:
+            names_failed = ", ".join(r.job.name for r in outcome.failed)
+            raise KfdqnError(
+                f"{len(outcome.failed)} of {len(outcome.ran)} runs failed: {names_failed}",
+                hint="results.md covers the finished runs; rerun the same command to "
+                     "retry the others")
+
+
+def _command_line(options) -> str:
+    """The bench as one command line (recorded in results.md so it can be rerun)."""
+    parts = ["kfdqn", "bench", "--env", options.env_id, "--algos", ",".join(options.algos),
+             "--seeds", str(options.seeds)]
+    if options.rules_path is not None:
+        parts += ["--rules", str(options.rules_path)]
+    if options.episodes is not None:
+        parts += ["--episodes", str(options.episodes)]
+    parts += ["--test-episodes", str(options.test_episodes)]
+    if options.ablations:
+        parts.append("--ablations")
+    parts += ["--workers", str(options.workers), "--backend", options.backend]
+    if options.address:
+        parts += ["--address", options.address]
+    parts += ["--out", str(options.out_dir)]
+    for item in options.overrides:
+        parts += ["--set", item]
+    return shlex.join(parts)

@@ -1,0 +1,197 @@
+"""The bench's orchestration — planning, parallel workers, skipping finished runs,
+resuming unfinished ones, the report — with a tiny deterministic trainer standing in
+for `train()` so that these tests take seconds. The real training end to end is in
+test_bench_end_to_end.py."""
+
+from __future__ import annotations
+
+import functools
+import json
+from pathlib import Path
+
+import pytest
+
+from kfdqn.bench.plan import TEST_SEED_OFFSET, parse_algos, plan_jobs
+from kfdqn.bench.runner import BenchOptions, run_bench
+from kfdqn.bench.worker import execute_job
+from kfdqn.errors import ConfigError, UsageError
+
+EPISODES = 12
+
+
+def fake_train(config, rules_path, out_dir, resume=False, progress=True):
+    """Writes a metrics.jsonl whose returns depend only on (algo, seed), like a real
+    run would on CPU. Crashes halfway (after a checkpoint) when OUT/crash-<run> exists."""
+    out_dir = Path(out_dir)
+    with open(out_dir / "train_calls.txt", "a") as calls:
+        calls.write(f"resume={resume}\n")
+    base = {"dqn": 100, "kfdqn": 180}.get(config.algo, 50) + config.seed
+    start = 0
+    if resume:
+        start = len((out_dir / "metrics.jsonl").read_text().splitlines())
+    crash_marker = out_dir.parent.parent / f"crash-{out_dir.name}"
+    with open(out_dir / "metrics.jsonl", "a") as log:
+        for episode in range(start, config.episodes):
+            if crash_marker.exists() and episode == config.episodes // 2:
+                (out_dir / "checkpoints").mkdir(exist_ok=True)
+                (out_dir / "checkpoints" / "last.pt").write_text("episode 6")
+                raise RuntimeError("simulated crash")
+            value = min(200, base + 3 * episode)
+            log.write(json.dumps({
+                "episode": episode, "return": float(value), "length": int(value),
+                "success": None, "stage": "train", "env_steps": int(value) * (episode + 1),
+                "loss": 0.1, "knowledge_loss": None, "m": None, "wall_time": episode + 1.0,
+            }) + "\n")
+    summary = {"episodes": config.episodes, "seed": config.seed}
+    (out_dir / "summary.json").write_text(json.dumps(summary))
+    return summary
+
+
+def fake_evaluate(run_dir, episodes, seed):
+    value = 150.0 + seed % 7
+    return {"episodes": [{"return": value, "length": int(value), "success": None}
+                         for _ in range(episodes)]}
+
+
+FAKE_JOB = functools.partial(execute_job, train_fn=fake_train, evaluate_fn=fake_evaluate)
+
+
+def options(out, **changes):
+    values = dict(env_id="CartPole-v0", algos=["kfdqn", "dqn"], out_dir=out,
+                  rules_path=out.parent / "rules.kfr", seeds=2, episodes=EPISODES,
+                  test_episodes=3, workers=2, overrides=("batch_size=16",))
+    values.update(changes)
+    return BenchOptions(**values)
+
+
+@pytest.fixture
+def rules(tmp_path):
+    path = tmp_path / "rules.kfr"
+    path.write_text("# stands in for the rules; the fake trainer does not read them\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """One finished 2 × 2 bench, shared by the tests that only read it or rerun it."""
+    root = tmp_path_factory.mktemp("bench")
+    (root / "rules.kfr").write_text("# rules\n")
+    out = root / "out"
+    outcome = run_bench(options(out), job_fn=FAKE_JOB, progress=False)
+    return out, outcome
+
+
+def calls(out, name):
+    path = out / "runs" / name / "train_calls.txt"
+    return path.read_text().splitlines() if path.exists() else []
+
+
+def test_plan_gives_each_algorithm_and_seed_its_own_run_dir(tmp_path, rules):
+    jobs = plan_jobs(env_id="CartPole-v0", algos=["kfdqn", "dqn"], seeds=2, out_dir=tmp_path,
+                     episodes=5, test_episodes=3, rules_path=rules, ablations=True)
+    names = [job.name for job in jobs]
+    assert names[:6] == ["kfdqn-seed0", "dqn-seed0", "kfdqn-no-hyas-seed0",
+                         "kfdqn-no-hyl-seed0", "kfdqn-no-update-seed0",
+                         "kfdqn-no-pretrain-seed0"]
+    assert len(set(job.run_dir for job in jobs)) == len(jobs) == 12
+    assert {job.test_seed for job in jobs} == {TEST_SEED_OFFSET, TEST_SEED_OFFSET + 1}
+    assert all(job.rules_sha256 for job in jobs if job.algo == "kfdqn")
+    assert all(job.rules_path is None for job in jobs if job.algo == "dqn")
+
+
+def test_unknown_algorithm_names_close_ones():
+    with pytest.raises(UsageError, match="unknown algorithm 'dueling'") as caught:
+        parse_algos("kfdqn,dueling")
+    assert "dueling-dqn" in caught.value.hint
+
+
+def test_kfdqn_without_rules_is_a_usage_error(tmp_path):
+    with pytest.raises(UsageError, match="need rules"):
+        run_bench(options(tmp_path / "out", rules_path=None), job_fn=FAKE_JOB, progress=False)
+
+
+def test_bad_set_fails_before_any_run(tmp_path, rules):
+    out = tmp_path / "out"
+    with pytest.raises(ConfigError, match="bach_size"):
+        run_bench(options(out, overrides=("bach_size=3",)), job_fn=FAKE_JOB, progress=False)
+    assert not (out / "runs").exists()
+
+
+def test_bench_runs_every_job_and_reports_over_seeds(finished):
+    out, outcome = finished
+    assert sorted(outcome.ran) == ["dqn-seed0", "dqn-seed1", "kfdqn-seed0", "kfdqn-seed1"]
+    assert not outcome.failed and not outcome.skipped
+    results = json.loads((out / "results.json").read_text())
+    kfdqn = results["algorithms"]["kfdqn"]
+    assert kfdqn["seeds"] == [0, 1]
+    # kfdqn seed s returns 180+s+3e capped at 200: seed 0 sums to 2,323, seed 1 to 2,330.
+    assert kfdqn["figures"]["total_return"]["median"] == pytest.approx((2323 + 2330) / 2)
+    assert kfdqn["figures"]["test_mean_return"]["min"] == 150.0 + TEST_SEED_OFFSET % 7
+    # the bench's own --set reached the config of every run
+    stored = json.loads((out / "runs" / "dqn-seed1" / "bench_job.json").read_text())
+    assert stored["overrides"] == ["batch_size=16"] and stored["seed"] == 1
+    markdown = (out / "results.md").read_text()
+    assert "| kfdqn | 2 |" in markdown and "python" in markdown and "torch" in markdown
+    assert "env steps/s" in markdown
+    for name in ("moving_average.png", "efficiency.png", "mad.png", "total_return.png",
+                 "return_bands.png", "success_rate.png"):
+        assert (out / name).read_bytes()[:4] == b"\x89PNG", name
+        assert f"]({name})" in markdown
+
+
+def test_rerun_skips_finished_runs(finished):
+    out, _ = finished
+    outcome = run_bench(options(out), job_fn=FAKE_JOB, progress=False)
+    assert outcome.ran == [] and len(outcome.skipped) == 4
+    assert calls(out, "kfdqn-seed0") == ["resume=False"]
+
+
+def test_interrupted_bench_resumes_only_unfinished_runs(tmp_path, rules):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "crash-dqn-seed1").touch()
+    first = run_bench(options(out), job_fn=FAKE_JOB, progress=False)
+    assert [r.job.name for r in first.failed] == ["dqn-seed1"]
+    assert "simulated crash" in first.failed[0].error
+    report = (out / "results.md").read_text()
+    assert "dqn-seed1: failed" in report
+    assert json.loads((out / "results.json").read_text())["algorithms"]["dqn"]["seeds"] == [0]
+
+    (out / "crash-dqn-seed1").unlink()
+    second = run_bench(options(out), job_fn=FAKE_JOB, progress=False)
+    assert second.ran == ["dqn-seed1"] and not second.failed
+    assert calls(out, "dqn-seed1") == ["resume=False", "resume=True"]
+    for name in ("kfdqn-seed0", "kfdqn-seed1", "dqn-seed0"):
+        assert calls(out, name) == ["resume=False"], name
+    # the resumed run's log is whole: every episode once
+    lines = (out / "runs" / "dqn-seed1" / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(line)["episode"] for line in lines] == list(range(EPISODES))
+    results = json.loads((out / "results.json").read_text())
+    assert results["algorithms"]["dqn"]["seeds"] == [0, 1]
+
+
+def test_run_killed_before_its_first_checkpoint_starts_clean(tmp_path, rules):
+    out = tmp_path / "out"
+    partial = out / "runs" / "kfdqn-seed0"
+    partial.mkdir(parents=True)
+    (partial / "metrics.jsonl").write_text('{"episode": 0, "return": 1.0}\n')
+    run_bench(options(out, algos=["kfdqn"], seeds=1), job_fn=FAKE_JOB, progress=False)
+    assert calls(out, "kfdqn-seed0") == ["resume=False"]
+    lines = (partial / "metrics.jsonl").read_text().splitlines()
+    assert len(lines) == EPISODES
+
+
+def test_a_run_dir_of_another_bench_is_refused(finished, tmp_path):
+    out, _ = finished
+    with pytest.raises(UsageError, match="different bench .*episodes"):
+        run_bench(options(out, episodes=EPISODES + 1), job_fn=FAKE_JOB, progress=False)
+    edited = tmp_path / "edited.kfr"
+    edited.write_text("# edited rules\n")
+    with pytest.raises(UsageError, match="rules_sha256"):
+        run_bench(options(out, rules_path=edited), job_fn=FAKE_JOB, progress=False)
+
+
+def test_same_seeds_same_results_with_one_or_two_workers(finished, tmp_path, rules):
+    _, two = finished
+    one = run_bench(options(tmp_path / "one", workers=1), job_fn=FAKE_JOB, progress=False)
+    assert one.results["algorithms"] == two.results["algorithms"]
