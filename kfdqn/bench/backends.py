@@ -87,6 +87,11 @@ def run_local(jobs: Sequence[RunJob], job_fn: JobFunction, workers: int,
     return results
 
 
+def _call_job(job_fn: JobFunction, job: RunJob) -> dict[str, Any]:
+    """The Ray task: a plain function, so that `job_fn` may be any picklable callable."""
+    return job_fn(job)
+
+
 def run_ray(jobs: Sequence[RunJob], job_fn: JobFunction, workers: int, address: str | None,
             on_start: Callable[[RunJob], None], on_done: Callable[[JobResult], None]
             ) -> list[JobResult]:
@@ -109,13 +114,13 @@ def run_ray(jobs: Sequence[RunJob], job_fn: JobFunction, workers: int, address: 
         # At most as many tasks in flight as the cluster has CPUs, so "running" in the
         # progress display means running, not queued.
         in_flight = max(1, int(ray.cluster_resources().get("CPU", workers)))
-        task = ray.remote(num_cpus=1, max_retries=0)(job_fn)
+        task = ray.remote(num_cpus=1, max_retries=0)(_call_job)
         queue = list(jobs)
         pending: dict[Any, RunJob] = {}
         while queue or pending:
             while queue and len(pending) < in_flight:
                 job = queue.pop(0)
-                pending[task.remote(job)] = job
+                pending[task.remote(job_fn, job)] = job
                 on_start(job)
             finished, _ = ray.wait(list(pending), num_returns=1)
             for ref in finished:
