@@ -1,1 +1,117 @@
-"""The .kfr knowledge language: syntax tree, parser, printer and checks. Imports no torch."""
+"""The .kfr knowledge language: syntax tree, parser, printer and checks. Imports no torch.
+
+    loads(text, filename)      -> KnowledgeFile        (DiagnosticsError on any error)
+    parse(text, filename)      -> (tree | None, diagnostics)   (never raises for bad input)
+    load_file(path, spaces)    -> KnowledgeFile        (UnreadableFileError / DiagnosticsError)
+    dumps(tree)                -> canonical text, comments kept
+
+`parse` returns the tree whenever the text parsed (even when the semantic checks found
+errors; check the diagnostics), and None on a syntax error.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from kfdqn.dsl.ast import KnowledgeFile
+from kfdqn.dsl.binding import EnvSpaces
+from kfdqn.dsl.diagnostics import Diagnostic, has_errors, sort_key, summary
+from kfdqn.errors import DiagnosticsError, UnreadableFileError
+
+__all__ = [
+    "Diagnostic",
+    "EnvSpaces",
+    "KnowledgeFile",
+    "check_text",
+    "dumps",
+    "load_file",
+    "loads",
+    "parse",
+    "read_source",
+]
+
+
+def parse(
+    text: str, filename: str = "<string>", spaces: EnvSpaces | None = None
+) -> tuple[KnowledgeFile | None, list[Diagnostic]]:
+    """Syntax and semantic checks (and env checks when `spaces` is given), sorted by
+    position. Never raises for bad input."""
+    from kfdqn.dsl.analysis import check
+    from kfdqn.dsl.parser import parse_syntax
+
+    tree, diagnostics = parse_syntax(text, filename)
+    if tree is not None:
+        diagnostics = diagnostics + check(tree, filename)
+        if spaces is not None:
+            from kfdqn.dsl.binding import check_spaces
+
+            diagnostics += check_spaces(tree, spaces, filename)
+    return tree, sorted(diagnostics, key=sort_key)
+
+
+def loads(text: str, filename: str = "<string>", spaces: EnvSpaces | None = None) -> KnowledgeFile:
+    """The checked tree of `text`; raises DiagnosticsError when there are errors
+    (warnings are allowed)."""
+    tree, diagnostics = parse(text, filename, spaces)
+    if tree is None or has_errors(diagnostics):
+        raise DiagnosticsError(f"{filename}: {summary(diagnostics)}", diagnostics, {filename: text})
+    return tree
+
+
+def read_source(path: str | Path) -> tuple[str | None, list[Diagnostic]]:
+    """The text of a rule file (BOM dropped, CRLF kept), or None and a KFR005 diagnostic
+    when its bytes are not UTF-8. Raises UnreadableFileError when it cannot be read."""
+    from kfdqn.dsl.ast import Span
+    from kfdqn.dsl.source import DecodeFailure, decode
+
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except IsADirectoryError:
+        raise UnreadableFileError(f"{path} is a directory, not a rule file") from None
+    except FileNotFoundError:
+        raise UnreadableFileError(f"{path}: no such file", "check the path") from None
+    except OSError as error:
+        raise UnreadableFileError(f"cannot read {path}: {error.strerror or error}") from None
+    try:
+        return decode(data), []
+    except DecodeFailure as bad:
+        span = Span(bad.line, bad.column, bad.line, bad.column + 1, 0, 0)
+        return None, [
+            Diagnostic.make(
+                "KFR005",
+                f"the file is not UTF-8 text (byte {bad.offset} cannot be decoded)",
+                span,
+                str(path),
+                "save the file as UTF-8",
+            )
+        ]
+
+
+def check_text(
+    path: str | Path, spaces: EnvSpaces | None = None
+) -> tuple[str | None, KnowledgeFile | None, list[Diagnostic]]:
+    """Read and check one file: its text, its tree and its diagnostics. Raises only
+    UnreadableFileError."""
+    text, diagnostics = read_source(path)
+    if text is None:
+        return None, None, diagnostics
+    tree, diagnostics = parse(text, str(path), spaces)
+    return text, tree, diagnostics
+
+
+def load_file(path: str | Path, spaces: EnvSpaces | None = None) -> KnowledgeFile:
+    """Read, check (against `spaces` too when given) and return the tree of a rule file.
+    Raises UnreadableFileError (exit 2) or DiagnosticsError (exit 1)."""
+    text, tree, diagnostics = check_text(path, spaces)
+    if tree is None or has_errors(diagnostics):
+        sources = {str(path): text} if text is not None else {}
+        raise DiagnosticsError(f"{path}: {summary(diagnostics)}", diagnostics, sources)
+    return tree
+
+
+def dumps(tree: KnowledgeFile) -> str:
+    """The canonical text of a tree, comments kept, items in their order."""
+    from kfdqn.dsl.printer import dumps as _dumps
+
+    return _dumps(tree)

@@ -142,6 +142,7 @@ class MembershipFn:
     kind: MembershipKind
     params: tuple[Param, ...]
     span: Span = _span_field()
+    kind_span: Span = _span_field()
 
 
 @dataclass(frozen=True)
@@ -191,6 +192,8 @@ class Input:
     comments: tuple[str, ...] = ()
     trailing_comment: str | None = None
     span: Span = _span_field()
+    end_comments: tuple[str, ...] = ()
+    """Comments after the last set, before the closing brace."""
 
 
 @dataclass(frozen=True)
@@ -214,6 +217,12 @@ class OutputBlock:
     comments: tuple[str, ...] = ()
     trailing_comment: str | None = None
     span: Span = _span_field()
+    default_comments: tuple[str, ...] = ()
+    """Comments on the lines before `default TERM`."""
+    default_trailing_comment: str | None = None
+    """The comment at the end of the `default TERM` line."""
+    end_comments: tuple[str, ...] = ()
+    """Comments after the last entry, before the closing brace."""
 
 
 @dataclass(frozen=True)
