@@ -23,6 +23,10 @@ def fake_train(config, rules_path, out_dir, resume=False, progress=True):
     """Writes a metrics.jsonl whose returns depend only on (algo, seed), like a real
     run would on CPU. Crashes halfway (after a checkpoint) when OUT/crash-<run> exists."""
     out_dir = Path(out_dir)
+    if not resume and out_dir.exists() and any(out_dir.iterdir()):
+        raise RuntimeError("refusing to overwrite a run dir")    # as train() does
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "config.toml").write_text(f"seed = {config.seed}\n")
     with open(out_dir / "train_calls.txt", "a") as calls:
         calls.write(f"resume={resume}\n")
     base = {"dqn": 100, "kfdqn": 180}.get(config.algo, 50) + config.seed
@@ -128,7 +132,7 @@ def test_bench_runs_every_job_and_reports_over_seeds(finished):
     assert kfdqn["figures"]["total_return"]["median"] == pytest.approx((2323 + 2330) / 2)
     assert kfdqn["figures"]["test_mean_return"]["min"] == 150.0 + TEST_SEED_OFFSET % 7
     # the bench's own --set reached the config of every run
-    stored = json.loads((out / "runs" / "dqn-seed1" / "bench_job.json").read_text())
+    stored = json.loads((out / "jobs" / "dqn-seed1.json").read_text())
     assert stored["overrides"] == ["batch_size=16"] and stored["seed"] == 1
     markdown = (out / "results.md").read_text()
     assert "| kfdqn | 2 |" in markdown and "python" in markdown and "torch" in markdown
@@ -173,7 +177,8 @@ def test_interrupted_bench_resumes_only_unfinished_runs(tmp_path, rules):
 def test_run_killed_before_its_first_checkpoint_starts_clean(tmp_path, rules):
     out = tmp_path / "out"
     partial = out / "runs" / "kfdqn-seed0"
-    partial.mkdir(parents=True)
+    (partial / "checkpoints").mkdir(parents=True)    # train() makes it before episode 0
+    (partial / "config.toml").write_text("seed = 0\n")
     (partial / "metrics.jsonl").write_text('{"episode": 0, "return": 1.0}\n')
     run_bench(options(out, algos=["kfdqn"], seeds=1), job_fn=FAKE_JOB, progress=False)
     assert calls(out, "kfdqn-seed0") == ["resume=False"]

@@ -28,10 +28,18 @@ class RunRecord:
 
 
 def episodes_of_test(result: dict[str, Any]) -> list[dict[str, Any]]:
-    """The per-episode dicts of a test result (`evaluate()` / play_episodes output)."""
+    """Per-episode dicts (`return`, `success`) of a test result: play_episodes gives
+    them as `episodes`; evaluate() gives `returns` (and, if it has them, `successes`)."""
     episodes = result.get("episodes")
     if isinstance(episodes, list) and all(isinstance(e, dict) for e in episodes):
         return episodes
+    returns = result.get("returns")
+    if isinstance(returns, list):
+        successes = result.get("successes")
+        if not (isinstance(successes, list) and len(successes) == len(returns)):
+            successes = [None] * len(returns)
+        return [{"return": float(r), "success": s}
+                for r, s in zip(returns, successes, strict=True)]
     return []
 
 
@@ -47,6 +55,9 @@ def collect_run(job: RunJob, spec: MetricSpec, error: str | None = None) -> RunR
         episodes = episodes_of_test(result)
         if episodes:
             figures.update(evaluation_figures(episodes, spec))
+            if "test_success_rate" not in figures and result.get("success_rate") is not None:
+                # evaluate() knew success per episode but did not list it
+                figures["test_success_rate"] = float(result["success_rate"])
     status = "done" if (run_dir / TEST_FILE).exists() else ("failed" if error else "unfinished")
     return RunRecord(job, status, log=log, figures=figures, test_episodes=episodes,
                      error=error)

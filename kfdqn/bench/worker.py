@@ -1,12 +1,15 @@
 """Executing one `RunJob` inside a worker process (or a Ray task).
 
-A run dir moves through three states, each marked by a file, which is what makes a
-bench resumable:
-- `bench_job.json` — the job's identity, written first;
-- `summary.json` — training finished (written by `train()`; for `knowledge` by us);
-- `test.json` — the test episodes on unseen seeds are done.
-A rerun skips a run with both files, only tests a run with a summary, and resumes an
-unfinished one from its last checkpoint (`train(..., resume=True)`).
+A run moves through three states, each marked by a file, which is what makes a bench
+resumable:
+- `OUT/jobs/<run>.json` — the job's identity, written first (outside the run dir,
+  which `train()` wants empty for a fresh run);
+- `OUT/runs/<run>/summary.json` — training finished (written by `train()`; for
+  `knowledge` by us);
+- `OUT/runs/<run>/test.json` — the test episodes on unseen seeds are done.
+A rerun skips a run with both files, only tests a run with a summary, resumes an
+unfinished one from its last checkpoint (`train(..., resume=True)`), and starts over
+one that was killed before its first checkpoint.
 """
 
 from __future__ import annotations
@@ -22,7 +25,6 @@ from typing import Any
 from kfdqn.bench.plan import KNOWLEDGE, RunJob
 from kfdqn.errors import UsageError
 
-JOB_FILE = "bench_job.json"
 SUMMARY_FILE = "summary.json"
 TEST_FILE = "test.json"
 METRICS_FILE = "metrics.jsonl"
@@ -55,10 +57,15 @@ def run_state(job: RunJob) -> str:
     return "partial" if run_dir.exists() else "new"
 
 
+def job_file(job: RunJob) -> Path:
+    run_dir = Path(job.run_dir)
+    return run_dir.parent.parent / "jobs" / f"{run_dir.name}.json"
+
+
 def check_identity(job: RunJob) -> None:
     """A run dir written by a different bench (other episodes, overrides, rules…) must
     not be mixed into this one's results."""
-    path = Path(job.run_dir) / JOB_FILE
+    path = job_file(job)
     if not path.exists():
         return
     stored = read_json(path)
@@ -96,9 +103,8 @@ def execute_job(job: RunJob, train_fn=None, evaluate_fn=None) -> dict[str, Any]:
     torch.set_num_threads(1)
     started = time.perf_counter()
     check_identity(job)
+    write_json_atomic(job_file(job), job.identity())
     run_dir = Path(job.run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(run_dir / JOB_FILE, job.identity())
     if job.algo == KNOWLEDGE:
         _execute_knowledge(job, run_dir)
     else:
@@ -116,25 +122,16 @@ def _execute_training(job: RunJob, run_dir: Path, train_fn, evaluate_fn) -> None
         config = build_config(job)
         rules = Path(job.rules_path) if job.rules_path else None
         checkpoints = run_dir / "checkpoints"
-        resume = checkpoints.is_dir() and any(checkpoints.iterdir())
-        if not resume:
+        resume = ((run_dir / "config.toml").is_file() and checkpoints.is_dir()
+                  and any(checkpoints.iterdir()))
+        if not resume and run_dir.exists():
             # Killed before its first checkpoint: nothing to resume, start clean (the
             # run dir is ours, under OUT/runs/).
-            _clear_run_dir(run_dir)
+            shutil.rmtree(run_dir)
         train_fn(config, rules, run_dir, resume=resume, progress=False)
     if not (run_dir / TEST_FILE).exists():
         result = evaluate_fn(run_dir, job.test_episodes, job.test_seed)
         write_json_atomic(run_dir / TEST_FILE, {"seed": job.test_seed, "result": result})
-
-
-def _clear_run_dir(run_dir: Path) -> None:
-    for entry in run_dir.iterdir():
-        if entry.name == JOB_FILE:
-            continue
-        if entry.is_dir():
-            shutil.rmtree(entry)
-        else:
-            entry.unlink()
 
 
 def _load_knowledge(job: RunJob):
@@ -149,7 +146,15 @@ def _load_knowledge(job: RunJob):
     finally:
         env.close()
     tree = load_file(Path(job.rules_path), spaces)
-    return compile_knowledge(tree, n_actions=spaces.n_actions)
+    return compile_knowledge(tree, n_actions=spaces.n_actions,
+                             obs_dim=int(spaces.obs_shape[0]))
+
+
+# play_episodes resets episode i with seed + i, so consecutive seeds would replay each
+# other's episodes shifted by one; each knowledge run gets its own block of seeds
+# instead: training block seed·100,000 + i, test block test_seed·100,000 + i (test
+# seeds are 10,000 + seed, so the blocks never meet while episodes < 100,000).
+KNOWLEDGE_SEED_BLOCK = 100_000
 
 
 def _execute_knowledge(job: RunJob, run_dir: Path) -> None:
@@ -158,13 +163,15 @@ def _execute_knowledge(job: RunJob, run_dir: Path) -> None:
     from kfdqn.fuzzy.play import play_episodes
 
     knowledge = None
+    run_dir.mkdir(parents=True, exist_ok=True)
     if not (run_dir / SUMMARY_FILE).exists():
         from kfdqn.training.config import default_config
 
         episodes = job.episodes or default_config(job.env_id, "kfdqn").episodes
         knowledge = _load_knowledge(job)
         started = time.perf_counter()
-        played = play_episodes(knowledge, job.env_id, episodes, job.seed)
+        played = play_episodes(knowledge, job.env_id, episodes,
+                               job.seed * KNOWLEDGE_SEED_BLOCK)
         seconds = time.perf_counter() - started
         records = _as_metrics_records(played, seconds)
         _write_lines_atomic(run_dir / METRICS_FILE, records)
@@ -175,15 +182,16 @@ def _execute_knowledge(job: RunJob, run_dir: Path) -> None:
         })
     if not (run_dir / TEST_FILE).exists():
         knowledge = knowledge or _load_knowledge(job)
-        played = play_episodes(knowledge, job.env_id, job.test_episodes, job.test_seed)
-        write_json_atomic(run_dir / TEST_FILE, {"seed": job.test_seed,
-                                                "result": {"episodes": played}})
+        played = play_episodes(knowledge, job.env_id, job.test_episodes,
+                               job.test_seed * KNOWLEDGE_SEED_BLOCK)
+        write_json_atomic(run_dir / TEST_FILE, {
+            "seed": job.test_seed * KNOWLEDGE_SEED_BLOCK, "result": {"episodes": played}})
 
 
 def _as_metrics_records(played: list[dict], seconds: float) -> list[dict]:
-    """play_episodes' dicts in metrics.jsonl's shape. Per-episode wall time is not
-    measured (the episodes run in one call); the last episode carries the total so that
-    throughput is right, the others have null."""
+    """play_episodes' dicts in metrics.jsonl's shape (plus each episode's reset `seed`).
+    Per-episode wall time is not measured (the episodes run in one call); the last
+    episode carries the total so that throughput is right, the others have null."""
     records, steps = [], 0
     for index, episode in enumerate(played):
         steps += int(episode["length"])
@@ -193,6 +201,7 @@ def _as_metrics_records(played: list[dict], seconds: float) -> list[dict]:
             "stage": "knowledge", "env_steps": steps, "loss": None,
             "knowledge_loss": None, "m": None,
             "wall_time": seconds if index == len(played) - 1 else None,
+            "seed": episode.get("seed"),
         })
     return records
 
