@@ -1,0 +1,96 @@
+"""`kfdqn export RUN_DIR`: the run's learned knowledge, written into the original file."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from kfdqn.errors import KfdqnError, UsageError
+
+
+def _stdout_exact(text: str) -> None:
+    """The text byte for byte (no newline translation)."""
+    buffer = getattr(sys.stdout, "buffer", None)
+    if buffer is None:
+        sys.stdout.write(text)
+        return
+    sys.stdout.flush()
+    buffer.write(text.encode("utf-8"))
+    buffer.flush()
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("export")
+    def export_command(
+        run_dir: Annotated[Path, typer.Argument(help="A kfdqn run directory.")],
+        checkpoint: Annotated[Path | None, typer.Option(
+            "--checkpoint", "-c",
+            help="A checkpoint file (default: the run's checkpoints/last.pt, also mid-run)."
+        )] = None,
+        out: Annotated[Path | None, typer.Option(
+            "--out", "-o", help="Write the exported file here (default: stdout).")] = None,
+        in_place: Annotated[bool, typer.Option(
+            "--in-place",
+            help="Overwrite the rule file the run started from (backup in FILE.bak).")] = False,
+        diff: Annotated[bool, typer.Option(
+            "--diff", help="Also print what changed (on stderr).")] = False,
+    ) -> None:
+        """Write the guiding knowledge's learned values into the run's own rule text:
+        each learned consequent as `ACTION IS NEAREST_TERM @ VALUE`, learned membership
+        sets marked `learned`; comments and layout kept. The result must lint clean and
+        read back to the learned values, or nothing is written."""
+        from kfdqn.export import export_text, load_run_knowledge
+        from kfdqn.export.diff import diff_trees, render_text
+        from kfdqn.export.files import backup_path, write_atomic
+        from kfdqn.export.run_dir import read_text_exact
+
+        if out is not None and in_place:
+            raise UsageError("--out and --in-place exclude each other",
+                             hint="pick one destination")
+        run = load_run_knowledge(run_dir, checkpoint)
+        result = export_text(run.rules_text, run.knowledge, str(run.rules_path))
+
+        destination: Path | None = None
+        if in_place:
+            destination = run.source_path
+            if destination is None:
+                raise UsageError(f"{run_dir} does not record the rule file it was started from",
+                                 hint="write the export with --out FILE")
+            current = read_text_exact(destination)
+            learned_file = run_dir / "learned.kfr"
+            earlier = learned_file.read_bytes().decode("utf-8", "replace") \
+                if learned_file.is_file() else None
+            if current not in (run.rules_text, earlier):
+                raise KfdqnError(f"{destination} has changed since the run started; "
+                                 "refusing to overwrite it",
+                                 hint="write the export with --out FILE and merge by hand")
+        elif out is not None:
+            destination = out
+            if out.resolve() == run.rules_path.resolve():
+                raise UsageError(f"{out} is the run's own record of its rules",
+                                 hint="write the export somewhere else")
+
+        for note in result.notes:
+            sys.stderr.write(f"note: {note}\n")
+        if diff:
+            from kfdqn.dsl import loads
+            from kfdqn.dsl.source import strip_bom
+
+            original = loads(strip_bom(run.rules_text), str(run.rules_path))
+            sys.stderr.write(render_text(diff_trees(original, result.tree,
+                                                    str(run.rules_path), "exported")))
+        where = f"episode {run.episode}" if run.episode is not None else str(run.checkpoint)
+        counts = (f"{result.changed_consequents} consequent(s) changed, "
+                  f"{result.added_consequents} added, {result.changed_sets} set(s) moved")
+        if destination is None:
+            _stdout_exact(result.text)
+            sys.stderr.write(f"exported {where}: {counts}\n")
+            return
+        saved = write_atomic(destination, result.text, backup=in_place)
+        sys.stderr.write(f"exported {where}: {counts}"
+                         + (f"; the previous file is in {backup_path(destination)}" if saved
+                            else "") + "\n")
+        typer.echo(str(destination))

@@ -1,0 +1,160 @@
+"""Which spans of the original text change, given the learned values (no torch here).
+
+A value is rewritten only when the learned module holds something other than what the
+original file compiles to (`baseline`, compared exactly): an untrained module gives no
+patch at all, so its export is the input file byte for byte.
+
+* A consequent the rule writes, `a IS t [@ v]`: its term becomes the nearest declared
+  term of action `a` and `@ v` the exact learned value (dropped when the value *is* that
+  term's number).
+* An action the rule leaves to the default whose θ moved: ` AND a IS t @ v` is appended
+  after the rule's last consequent, spelled in the rule's own keyword case.
+* A membership set whose parameters moved: the changed numbers are rewritten in place
+  and the set is marked `learned` (once).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from kfdqn.dsl import ast
+from kfdqn.dsl.semantics import default_name_of, terms_of
+from kfdqn.export.numbers import format_float32, nearest_term, to_float32
+from kfdqn.export.patch import Patch
+
+
+class LearnedLike:
+    """What the plan reads (`kfdqn.fuzzy.module.LearnedValues` has this shape):
+    `theta[(action, rule label)]` and `memberships[(input, set)][param]`."""
+
+    theta: Mapping[tuple[str, str], float]
+    memberships: Mapping[tuple[str, str], Mapping[str, float]]
+
+
+@dataclass
+class ExportPlan:
+    patches: list[Patch] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    """Learned values the file cannot hold (e.g. an action the file does not declare)."""
+    changed_consequents: int = 0
+    added_consequents: int = 0
+    changed_sets: int = 0
+
+
+def action_terms(tree: ast.KnowledgeFile, action: ast.Action) -> dict[str, float]:
+    """The terms an exported consequent of `action` may use: its own terms when it
+    declares some, else the shared output terms."""
+    if action.terms is not None and action.terms.terms:
+        return {t.name.text: t.value.value for t in action.terms.terms}
+    return terms_of(tree, action)
+
+
+def _keyword_case(text: str, consequent: ast.Consequent) -> tuple[str, str]:
+    """("IS", "AND") or ("is", "and") as the rule spells its `IS`."""
+    written = text[consequent.action.span.end:consequent.term.span.start].strip()
+    return ("is", "and") if written.islower() else ("IS", "AND")
+
+
+def _learned_text(
+    value: float, terms: Mapping[str, float], prefer: str | None
+) -> tuple[str, str | None]:
+    """(nearest term, value text or None when the value is exactly that term's number)."""
+    term = nearest_term(terms, value, prefer)
+    assert term is not None
+    exact = to_float32(terms[term]) == value
+    return term, None if exact else format_float32(value)
+
+
+def plan_export(
+    tree: ast.KnowledgeFile, text: str, learned: LearnedLike, baseline: LearnedLike
+) -> ExportPlan:
+    plan = ExportPlan()
+    _plan_rules(tree, text, learned, baseline, plan)
+    _plan_memberships(tree, learned, baseline, plan)
+    return plan
+
+
+def _plan_rules(tree, text, learned, baseline, plan: ExportPlan) -> None:
+    declared = sorted(tree.actions, key=lambda a: a.index)
+    declared_names = {a.name.text for a in declared}
+    labels = [ast.rule_label(r, k) for k, r in enumerate(tree.rules)]
+    # Actions the env has but the file does not declare (`action_2`): nowhere to write.
+    for (action, label), value in learned.theta.items():
+        if action not in declared_names and value != baseline.theta[(action, label)]:
+            plan.notes.append(
+                f"rule {label}: the learned score of undeclared action '{action}' moved to "
+                f"{format_float32(value)}; declare the action to keep it"
+            )
+    for k, rule in enumerate(tree.rules):
+        label = labels[k]
+        written = {c.action.text: c for c in rule.consequents}
+        appended: list[str] = []
+        for action in declared:
+            name = action.name.text
+            value = learned.theta[(name, label)]
+            if value == baseline.theta[(name, label)]:
+                continue
+            terms = action_terms(tree, action)
+            consequent = written.get(name)
+            if consequent is None:
+                term, value_text = _learned_text(value, terms, default_name_of(tree, action))
+                is_kw, and_kw = _keyword_case(text, rule.consequents[-1])
+                tail = f" @ {value_text}" if value_text is not None else ""
+                appended.append(f" {and_kw} {name} {is_kw} {term}{tail}")
+                plan.added_consequents += 1
+            else:
+                term, value_text = _learned_text(value, terms, consequent.term.text)
+                _patch_consequent(consequent, term, value_text, plan)
+                plan.changed_consequents += 1
+        if appended:
+            at = rule.consequents[-1].span.end
+            plan.patches.append(Patch(at, at, "".join(appended)))
+
+
+def _patch_consequent(
+    consequent: ast.Consequent, term: str, value_text: str | None, plan: ExportPlan
+) -> None:
+    term_span = consequent.term.span
+    if term != consequent.term.text:
+        plan.patches.append(Patch(term_span.start, term_span.end, term))
+    if consequent.value is not None:
+        if value_text is None:  # drop ` @ v`: the value is the term's own number
+            plan.patches.append(Patch(term_span.end, consequent.value.span.end, ""))
+        else:
+            span = consequent.value.span
+            plan.patches.append(Patch(span.start, span.end, value_text))
+    elif value_text is not None:
+        plan.patches.append(Patch(term_span.end, term_span.end, f" @ {value_text}"))
+
+
+def _param_slots(mf: ast.MembershipFn) -> dict[str, ast.Param]:
+    names = ast.MEMBERSHIP_PARAMS[mf.kind]
+    slots: dict[str, ast.Param] = {}
+    position = 0
+    for param in mf.params:
+        if param.name is not None:
+            slots[param.name.text] = param
+        else:
+            slots[names[position]] = param
+            position += 1
+    return slots
+
+
+def _plan_memberships(tree, learned, baseline, plan: ExportPlan) -> None:
+    for inp in tree.inputs:
+        for set_def in inp.sets:
+            key = (inp.name.text, set_def.name.text)
+            new, old = learned.memberships[key], baseline.memberships[key]
+            names = ast.MEMBERSHIP_PARAMS[set_def.mf.kind]
+            moved = [name for name in names if new[name] != old[name]]
+            if not moved:
+                continue
+            plan.changed_sets += 1
+            if not set_def.learned:
+                at = set_def.mf.kind_span.start
+                plan.patches.append(Patch(at, at, "learned "))
+            slots = _param_slots(set_def.mf)
+            for name in moved:
+                span = slots[name].value.span
+                plan.patches.append(Patch(span.start, span.end, format_float32(new[name])))
