@@ -1,0 +1,131 @@
+"""Training throughput (env steps per second) of KFDQN and DQN on the same machine.
+
+Each algorithm runs the real agent code (act + store + one update per step at batch
+64) on the env for `--steps` env steps after the buffer has reached `learning_starts`
+(updates are running the whole time; KFDQN in its stage 2, HYAS + HYL + knowledge
+update), single thread, in this one process. The two algorithms alternate in chunks of
+500 steps so that a machine shared with other work slows both alike. Several seeds;
+the median and spread are printed (and written as JSON with --out).
+
+    .venv/bin/python benchmarks/throughput.py --env CartPole-v0 --rules rules/cartpole.kfr
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+class Runner:
+    """One agent on its own env, steppable in chunks (so two algorithms can alternate
+    and share the machine's load fairly)."""
+
+    def __init__(self, algo: str, env_id: str, rules: Path | None, seed: int) -> None:
+        import torch
+
+        from kfdqn.agents import build_agent
+        from kfdqn.dsl import load_file
+        from kfdqn.dsl.binding import spaces_of
+        from kfdqn.envs.lookup import make_env
+        from kfdqn.fuzzy import compile_knowledge
+        from kfdqn.training.config import default_config
+        from kfdqn.training.run import env_spaces
+
+        torch.set_num_threads(1)
+        config = default_config(env_id, algo)
+        config.seed = seed
+        if algo == "kfdqn":
+            config.guided_episodes = 0  # measure stage 2 (HYAS + HYL), the dearer stage
+        self.env = make_env(env_id)
+        obs_dim, n_actions = env_spaces(self.env)
+        knowledge = None
+        if algo == "kfdqn":
+            tree = load_file(rules, spaces_of(self.env))
+            knowledge = compile_knowledge(tree, n_actions=n_actions, obs_dim=obs_dim)
+        torch.manual_seed(seed)
+        self.agent = build_agent(config, obs_dim, n_actions, np.random.default_rng(seed),
+                                 knowledge)
+        self.seed = seed
+        self.episode = 0
+        self.obs = None
+        self.run(config.learning_starts)  # fill the buffer: every later step updates
+
+    def run(self, n_steps: int) -> float:
+        """Step `n_steps` env steps; return the seconds it took."""
+        from kfdqn.training.loop import episode_seed
+
+        agent, env = self.agent, self.env
+        start = time.perf_counter()
+        for _ in range(n_steps):
+            if self.obs is None:
+                agent.begin_episode(self.episode)
+                obs, _ = env.reset(seed=episode_seed(self.seed, self.episode))
+                self.obs = np.array(obs, dtype=np.float32)
+            obs = self.obs
+            action = agent.act(obs)
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            next_obs = np.array(next_obs, dtype=np.float32)
+            agent.observe(obs, action, float(reward), next_obs, terminated, truncated)
+            self.obs = next_obs
+            if terminated or truncated:
+                agent.end_episode()
+                self.episode += 1
+                self.obs = None
+        return time.perf_counter() - start
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="CartPole-v0")
+    parser.add_argument("--rules", type=Path, default=Path("rules/cartpole.kfr"))
+    parser.add_argument("--steps", type=int, default=5000)
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args()
+    import torch
+
+    results: dict[str, list[float]] = {"dqn": [], "kfdqn": []}
+    ratios: list[float] = []
+    chunk = 500
+    for seed in range(args.seeds):
+        runners = {algo: Runner(algo, args.env, args.rules, seed) for algo in results}
+        seconds = dict.fromkeys(results, 0.0)
+        for _ in range(max(1, args.steps // chunk)):
+            # Alternate short chunks so that changing machine load hits both alike.
+            for algo, runner in runners.items():
+                seconds[algo] += runner.run(chunk)
+        steps = chunk * max(1, args.steps // chunk)
+        for algo in results:
+            results[algo].append(steps / seconds[algo])
+        ratios.append(results["kfdqn"][-1] / results["dqn"][-1])
+    table = {
+        algo: {"median": statistics.median(v), "min": min(v), "max": max(v), "runs": v}
+        for algo, v in results.items()
+    }
+    ratio = statistics.median(ratios)
+    report = {
+        "env": args.env, "rules": str(args.rules), "steps_per_run": args.steps,
+        "seeds": list(range(args.seeds)), "steps_per_second": table,
+        "kfdqn_over_dqn": ratio, "kfdqn_over_dqn_per_seed": ratios, "torch": torch.__version__,
+        "python": platform.python_version(), "machine": platform.machine(),
+    }
+    for algo, row in table.items():
+        print(f"{algo:6s} median {row['median']:7.0f} steps/s  (min {row['min']:.0f}, "
+              f"max {row['max']:.0f}, {args.seeds} seeds x {args.steps} steps)")
+    print(f"KFDQN / DQN = {ratio:.2f} (median over seeds; per seed "
+          + ", ".join(f"{r:.2f}" for r in ratios) + ")")
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,289 @@
+"""KFDQN: a DQN guided by a compiled fuzzy knowledge module (paper section 4).
+
+Exactly as /shared/design/kfdqn-algorithm.md states:
+
+* stage 1 ("guided", episodes < ep_t): the knowledge acts (Algorithm 1, lines 4–5);
+  each update trains Q_ω by cross-entropy on the knowledge's action a_f(s) (eq. 19);
+* stage 2 ("hybrid"): with probability e the action is a_f(s), otherwise
+  hy_a = argmax(h1·softmax(kf_θ(s)) + h2·softmax(Q_ω(s))) (eq. 16); each update
+  uses the HYL target (eq. 18)
+  y = r + γ(1 − terminated)[m·max_a' Q_ω⁻(s', a') + n·Q_ω(s', a_f(s'))], n = 1 − m;
+* every update, the learning copy kf_θ⁻ takes a cross-entropy step towards the
+  buffer's action (eq. 13); every `knowledge_sync` episodes θ ← θ⁻;
+* ω⁻ ← ω every `target_update_interval` updates.
+
+Speed: the knowledge's scores are linear in θ, kf(s) = θ·ζ(s), and the normalised rule
+firing ζ(s) depends only on the (fixed) memberships. So ζ is computed once per env step
+(for s'; it is the next step's s) and kept in the replay buffer next to s and s';
+a batch's a_f(s') and kf_θ⁻(s) are then one small matmul each. With learned memberships
+(ζ changes) the module is evaluated in full instead.
+
+The knowledge's softmax is softmax(score_scale · scores), as `FuzzyKnowledge.probs`;
+a_f = argmax of the scores (softmax with a positive scale keeps the argmax; ties go to
+the lowest index in both).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from kfdqn.agents.base import obs_tensor
+from kfdqn.agents.dqn import DQNAgent
+from kfdqn.training.config import TrainConfig
+
+
+def hyl_target(reward_B: torch.Tensor, discount_B: torch.Tensor, target_next_BA: torch.Tensor,
+               online_next_BA: torch.Tensor, af_next_B: torch.Tensor, m: float) -> torch.Tensor:
+    """Eq. 18: r + γ(1 − done)·[m·max_a' Q_ω⁻(s', a') + (1 − m)·Q_ω(s', a_f(s'))],
+    with `discount_B` = γ(1 − done)."""
+    greedy_B = target_next_BA.amax(dim=1)
+    guided_B = online_next_BA.gather(1, af_next_B.view(-1, 1)).view(-1)
+    # lerp(guided, greedy, m) = m·greedy + (1 − m)·guided
+    return torch.addcmul(reward_B, discount_B, torch.lerp(guided_B, greedy_B, m))
+
+
+def hyas_action(p: float, e: float, guided: bool, af: int,
+                knowledge_probs_A: np.ndarray | None, q_probs_A: np.ndarray | None,
+                h1: float, h2: float) -> int:
+    """Algorithm 1: a_f when p < e or in stage 1, else the hybrid action
+    argmax(h1·softmax(kf_θ(s)) + h2·softmax(Q_ω(s))) (eq. 16; ties → lowest index)."""
+    if p < e or guided:
+        return af
+    assert knowledge_probs_A is not None and q_probs_A is not None
+    return int(np.argmax(h1 * knowledge_probs_A + h2 * q_probs_A))
+
+
+def softmax_np(x_A: np.ndarray) -> np.ndarray:
+    z_A = np.exp(x_A - x_A.max())
+    return z_A / z_A.sum()
+
+
+class KFDQNAgent(DQNAgent):
+    """The KFDQN learner. `knowledge` is the compiled rules (a FuzzyKnowledge); the agent
+    keeps it as the guiding module θ and makes the learning copy θ⁻ from it."""
+
+    def __init__(self, obs_dim: int, n_actions: int, config: TrainConfig,
+                 rng: np.random.Generator, knowledge: torch.nn.Module) -> None:
+        ablations = set(config.ablations)
+        self.use_hyas = "no-hyas" not in ablations
+        self.use_hyl = "no-hyl" not in ablations
+        self.update_knowledge = "no-update" not in ablations
+        self.guided_episodes = 0 if "no-pretrain" in ablations else config.guided_episodes
+        self.score_scale = float(getattr(knowledge, "score_scale", 1.0))
+
+        self.guide = knowledge
+        self.learner = copy.deepcopy(knowledge)
+        for p in self.guide.parameters():
+            p.requires_grad_(False)
+        if config.knowledge_init == "random":
+            theta = self.learner.theta
+            with torch.no_grad():
+                low, high = float(theta.min()), float(theta.max())
+                if high <= low:
+                    low, high = 0.0, 1.0
+                generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
+                theta.copy_(low + (high - low) * torch.rand(theta.shape, generator=generator))
+        self.n_rules = int(self.guide.theta.shape[1])
+        self.cache_firing = (not config.learn_memberships) and _firing_matches(self.guide, obs_dim)
+        extra = {"firing_pair": 2 * self.n_rules} if self.cache_firing else None
+        super().__init__(obs_dim, n_actions, config, rng, buffer_extra_dims=extra)
+        self.stage = "guided"
+        self.m = config.m_start
+        self._firing_obs: np.ndarray | None = None
+        self._firing_R: np.ndarray | None = None
+        # A numpy view of θ: `load_state_dict` copies into θ in place, so it stays valid.
+        self._theta_np = self.guide.theta.detach().numpy()
+        self._minus_one_B1 = torch.full((config.batch_size, 1), -1.0)
+
+    def _make_optimizer(self) -> torch.optim.Optimizer:
+        # One Adam with a group per module: Adam is per-parameter, so this is the same
+        # as two optimisers, with one backward and one step per env step.
+        params = list(self.q_net.parameters())
+        groups = [{"params": params, "lr": self.config.learning_rate}]
+        if self.update_knowledge:
+            knowledge_params = [p for p in self.learner.parameters() if p.requires_grad]
+            if self.config.knowledge_learning_rate == self.config.learning_rate:
+                params.extend(knowledge_params)  # one group: one fused kernel call
+            else:
+                groups.append({"params": knowledge_params,
+                               "lr": self.config.knowledge_learning_rate})
+        return torch.optim.Adam(groups, fused=True)
+
+    # -- episodes -------------------------------------------------------------------
+    def begin_episode(self, episode: int) -> None:
+        super().begin_episode(episode)  # ε for the no-hyas ablation
+        if episode < self.guided_episodes:
+            self.stage, self.m = "guided", self.config.m_start
+        else:
+            i = episode - self.guided_episodes
+            c = self.config
+            self.stage = "hybrid"
+            self.m = c.m_end + (c.m_start - c.m_end) * math.exp(-i)
+
+    def end_episode(self) -> dict[str, Any]:
+        if self.update_knowledge and (self.episode + 1) % self.config.knowledge_sync == 0:
+            # Through state_dict so the module refreshes its derived constants.
+            self.guide.load_state_dict(self.learner.state_dict())
+        return {
+            "stage": self.stage,
+            "loss": self._take_loss(),
+            "knowledge_loss": self._take_knowledge_loss(),
+            "m": self.m if self.stage == "hybrid" else None,
+        }
+
+    # -- knowledge evaluation ---------------------------------------------------------
+    def _firing_of(self, obs: np.ndarray) -> np.ndarray:
+        """ζ(obs) for one observation. One slot of cache keyed by the array's identity:
+        the s' of a step is the s of the next (the loop owns these arrays and never
+        mutates them), so ζ is computed once per env step."""
+        if obs is self._firing_obs and self._firing_R is not None:
+            return self._firing_R
+        with torch.no_grad():
+            firing_R = self.guide.zeta(obs_tensor(obs))[0].numpy().copy()
+        self._firing_obs, self._firing_R = obs, firing_R
+        return firing_R
+
+    def _guide_scores_A(self, obs: np.ndarray) -> np.ndarray:
+        """kf_θ(obs) for one observation, as numpy (single-row work is cheaper there)."""
+        if self.cache_firing:
+            return self._theta_np @ self._firing_of(obs)
+        with torch.no_grad():
+            return self.guide(obs_tensor(obs))[0].numpy()
+
+    def _q_values_A(self, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return self.q_net(obs_tensor(obs))[0].numpy()
+
+    # -- acting ---------------------------------------------------------------------------
+    def act(self, obs: np.ndarray) -> int:
+        if self.stage == "hybrid" and not self.use_hyas:
+            return DQNAgent.act(self, obs)
+        p = self.rng.random()
+        scores_A = self._guide_scores_A(obs)
+        af = int(scores_A.argmax())
+        if p < self.config.hyas_eps or self.stage == "guided":
+            return af
+        return hyas_action(p, self.config.hyas_eps, False, af,
+                           softmax_np(self.score_scale * scores_A),
+                           softmax_np(self._q_values_A(obs)), self.config.h1, self.config.h2)
+
+    def greedy_action(self, obs: np.ndarray, policy: str = "agent") -> int:
+        """`agent`: the hybrid action without HYAS's e-branch (argmax Q under no-hyas);
+        `q`: argmax Q_ω; `knowledge`: a_f."""
+        if policy == "knowledge":
+            return int(self._guide_scores_A(obs).argmax())
+        q_A = self._q_values_A(obs)
+        if policy == "q" or not self.use_hyas:
+            return int(q_A.argmax())
+        knowledge_probs_A = softmax_np(self.score_scale * self._guide_scores_A(obs))
+        return int((self.config.h1 * knowledge_probs_A + self.config.h2 * softmax_np(q_A)).argmax())
+
+    # -- learning ---------------------------------------------------------------------------
+    def _extra_columns(self, obs: np.ndarray, next_obs: np.ndarray) -> dict[str, np.ndarray]:
+        if not self.cache_firing:
+            return {}
+        return {"firing_pair": np.concatenate((self._firing_of(obs), self._firing_of(next_obs)))}
+
+    def _guide_scores(self, batch: dict[str, torch.Tensor], which: str) -> torch.Tensor:
+        if self.cache_firing:
+            pair_B2R = batch["firing_pair"]
+            zeta_BR = pair_B2R[:, : self.n_rules] if which == "obs" else pair_B2R[:, self.n_rules:]
+            return zeta_BR @ self.guide.theta.T
+        return self.guide(batch[which])
+
+    def _learner_scores(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        if self.cache_firing:
+            return batch["firing_pair"][:, : self.n_rules] @ self.learner.theta.T
+        return self.learner(batch["obs"])
+
+    def update(self) -> None:
+        batch = self.buffer.sample(self.rng)
+        q_loss = self.q_loss(batch)
+        knowledge_loss = self._step(q_loss, self._knowledge_gradient if self.update_knowledge
+                                    else None, batch)
+        self._loss_sum += q_loss.detach()
+        self._loss_count += 1
+        if knowledge_loss is not None:
+            self._knowledge_loss_sum += knowledge_loss
+            self._knowledge_loss_count += 1
+
+    def _knowledge_gradient(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Eq. 13: set θ⁻'s gradient of the cross-entropy between
+        softmax(score_scale · kf_θ⁻(s)) and the buffer's actions; return the loss.
+
+        With cached ζ the gradient is written in closed form, no autograd graph:
+        ∂L/∂θ = score_scale / B · (softmax − onehot(a))ᵀ ζ."""
+        scale = self.score_scale
+        action_B = batch["action"]
+        if not self.cache_firing:
+            loss = F.cross_entropy(scale * self.learner(batch["obs"]), action_B)
+            loss.backward()
+            return loss.detach()
+        with torch.no_grad():
+            zeta_BR = batch["firing_pair"][:, : self.n_rules]
+            theta = self.learner.theta
+            logits_BA = torch.mm(zeta_BR, theta.t())
+            if scale != 1.0:
+                logits_BA.mul_(scale)
+            log_probs_BA = torch.log_softmax(logits_BA, dim=1)
+            action_B1 = action_B.view(-1, 1)
+            loss = -log_probs_BA.gather(1, action_B1).mean()
+            grad_BA = log_probs_BA.exp_()
+            grad_BA.scatter_add_(1, action_B1, self._minus_one_B1)
+            theta.grad = torch.mm(grad_BA.t(), zeta_BR).mul_(scale / action_B.shape[0])
+        return loss
+
+    def q_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        if self.stage == "guided":
+            with torch.no_grad():
+                label_B = self._guide_scores(batch, "obs").argmax(dim=1)
+            return F.cross_entropy(self.q_net(batch["obs"]), label_B)
+        if not self.use_hyl:
+            return super().q_loss(batch)
+        q_pair_2BA = self.q_net(batch["obs_pair"])
+        q_BA, q_next_online_BA = q_pair_2BA.split(self.config.batch_size)
+        with torch.no_grad():
+            af_next_B = self._guide_scores(batch, "next_obs").argmax(dim=1)
+            target_B = hyl_target(batch["reward"], batch["discount"],
+                                  self.target_net(batch["next_obs"]), q_next_online_BA,
+                                  af_next_B, self.m)
+        q_sa_B = q_BA.gather(1, batch["action"].view(-1, 1)).squeeze(1)
+        return 0.5 * (q_sa_B - target_B).pow(2).mean()
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        state = super().state_dict()
+        state["guide"] = self.guide.state_dict()
+        state["learner"] = self.learner.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.guide.load_state_dict(state["guide"])
+        self.learner.load_state_dict(state["learner"])
+        self._firing_obs = self._firing_R = None
+
+
+def _firing_matches(knowledge: torch.nn.Module, obs_dim: int) -> bool:
+    """True when the module exposes `zeta(obs) -> ζ [B, R]` and its scores are
+    exactly θ·ζ, so ζ may be cached (checked on a few observations)."""
+    firing = getattr(knowledge, "zeta", None)
+    if not callable(firing):
+        return False
+    generator = torch.Generator().manual_seed(0)
+    obs_BD = torch.randn((16, obs_dim), generator=generator)
+    with torch.no_grad():
+        try:
+            firing_BR = firing(obs_BD)
+            scores_BA = knowledge(obs_BD)
+        except Exception:  # noqa: BLE001 - any mismatch means "do not cache"
+            return False
+        if firing_BR.shape != (16, knowledge.theta.shape[1]):
+            return False
+        return bool(torch.allclose(firing_BR @ knowledge.theta.T, scores_BA, atol=1e-6))

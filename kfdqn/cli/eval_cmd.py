@@ -1,0 +1,39 @@
+"""`kfdqn eval`: greedy test episodes of a trained run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("eval")
+    def eval_command(
+        run_dir: Annotated[Path, typer.Argument(help="A run directory written by `kfdqn train`.")],
+        episodes: Annotated[int | None, typer.Option(
+            "--episodes", "-n", help="Test episodes (default: the config's, 100).")] = None,
+        seed: Annotated[int | None, typer.Option(
+            "--seed", "-s", help="Test seed (default 1, as the paper; never a training "
+                                 "reset seed).")] = None,
+        policy: Annotated[str, typer.Option(
+            "--policy", help="agent (the trained agent's greedy rule), q (argmax Q) or "
+                             "knowledge (the rules alone).")] = "agent",
+        as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+    ) -> None:
+        """Run greedy test episodes and print success rate and return statistics."""
+        from kfdqn.training.evaluate import evaluate
+
+        result = evaluate(run_dir, episodes, seed, policy)
+        if as_json:
+            typer.echo(json.dumps(result, indent=2))
+            return
+        line = (f"{result['algo']} on {result['env_id']} ({result['policy']} policy), "
+                f"{result['episodes']} episodes from seed {result['seed']}: "
+                f"mean return {result['mean_return']:.2f} ± {result['std_return']:.2f} "
+                f"(min {result['min_return']:.1f}, max {result['max_return']:.1f})")
+        if result["success_rate"] is not None:
+            line += f", success {100 * result['success_rate']:.1f} %"
+        typer.echo(line)

@@ -1,0 +1,112 @@
+"""`kfdqn train`: train KFDQN (or a baseline) into a run directory."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from kfdqn.errors import UsageError
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("train")
+    def train_command(
+        rules: Annotated[Path | None, typer.Option(
+            "--rules", "-r", help="The .kfr rule file (required for kfdqn).")] = None,
+        env: Annotated[str | None, typer.Option(
+            "--env", "-e", help="Env id (default: the rule file's `for ENV` header).")] = None,
+        algo: Annotated[str | None, typer.Option(
+            "--algo", "-a", help="kfdqn (default), dqn, double-dqn, dueling-dqn, reinforce, "
+                                 "actor-critic.")] = None,
+        episodes: Annotated[int | None, typer.Option(
+            "--episodes", "-n", help="Training episodes.")] = None,
+        seed: Annotated[int | None, typer.Option(
+            "--seed", "-s", help="Random seed (default 0).")] = None,
+        config_file: Annotated[Path | None, typer.Option(
+            "--config", "-c", help="A TOML file of config keys.")] = None,
+        set_values: Annotated[list[str] | None, typer.Option(
+            "--set", help="Override one config key: key=value (repeatable).")] = None,
+        out: Annotated[Path | None, typer.Option(
+            "--out", "-o", help="Run directory (default runs/<algo>-<env>-s<seed>-N).")] = None,
+        resume: Annotated[bool, typer.Option(
+            "--resume", help="Continue the run in --out from its last checkpoint.")] = False,
+        quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    ) -> None:
+        """Train an agent; print the run directory on stdout.
+
+        Config: the env's paper defaults, then --config, then --set, then --episodes /
+        --seed. The run directory gets config.toml, rules.kfr, metrics.jsonl,
+        checkpoints/ and summary.json."""
+        from kfdqn.training.config import (
+            ALGORITHMS,
+            TrainConfig,
+            apply_overrides,
+            default_config,
+            parse_set_options,
+            read_toml,
+        )
+        from kfdqn.training.run import default_run_dir, rules_env_id, train
+
+        if resume:
+            if out is None:
+                raise UsageError("--resume needs --out RUN_DIR", hint="name the run to resume")
+            if set_values or config_file is not None:
+                raise UsageError("--resume continues a run with its saved config",
+                                 hint="drop --set/--config (only --episodes may change)")
+            from kfdqn.training.config import load_config_file
+            from kfdqn.training.run import CONFIG_NAME
+
+            if not (out / CONFIG_NAME).is_file():
+                raise UsageError(f"{out} is not a run directory (no {CONFIG_NAME})")
+            base = load_config_file(out / CONFIG_NAME, base=TrainConfig())
+            if episodes is not None:
+                base.episodes = episodes
+            summary = train(base, None, out, resume=True, progress=not quiet)
+            _report(summary, out)
+            return
+
+        file_values = read_toml(config_file) if config_file is not None else {}
+        overrides = parse_set_options(set_values or [])
+        chosen_algo = algo or overrides.get("algo") or file_values.get("algo") or "kfdqn"
+        if chosen_algo not in ALGORITHMS:
+            raise UsageError(f"unknown algorithm {chosen_algo!r}",
+                             hint="one of " + ", ".join(ALGORITHMS))
+        env_id = env or overrides.get("env_id") or file_values.get("env_id")
+        if env_id is None and rules is not None:
+            env_id = rules_env_id(rules)
+        if env_id is None:
+            raise UsageError("no env given",
+                             hint="pass --env ID, or name it in the rule file's header "
+                                  "(`knowledge NAME for ENV`)")
+        if chosen_algo == "kfdqn" and rules is None:
+            raise UsageError("kfdqn needs a rule file", hint="pass --rules FILE.kfr")
+        config = default_config(str(env_id), str(chosen_algo))
+        config = apply_overrides(config, file_values)
+        config = apply_overrides(config, overrides)
+        config.env_id, config.algo = str(env_id), str(chosen_algo)
+        if episodes is not None:
+            config.episodes = episodes
+        if seed is not None:
+            config.seed = seed
+        config.validate()
+        if rules is not None and chosen_algo != "kfdqn":
+            sys.stderr.write(f"note: {chosen_algo} does not use rules; {rules} is ignored\n")
+            rules = None
+        run_dir = out if out is not None else default_run_dir(config)
+        summary = train(config, rules, run_dir, resume=False, progress=not quiet)
+        _report(summary, run_dir)
+
+
+def _report(summary: dict, run_dir: Path) -> None:
+    parts = [f"{summary['episodes']} episodes", f"{summary['env_steps']} steps",
+             f"mean return {summary['mean_return']:.1f}" if summary["mean_return"] is not None
+             else "no episodes"]
+    if summary.get("success_rate") is not None:
+        parts.append(f"success {100 * summary['success_rate']:.1f} %")
+    if summary.get("steps_per_second"):
+        parts.append(f"{summary['steps_per_second']:.0f} steps/s")
+    sys.stderr.write("done: " + ", ".join(parts) + "\n")
+    typer.echo(str(run_dir))

@@ -1,0 +1,408 @@
+"""The training configuration: one flat dataclass, a docstring per field.
+
+Field names follow Stable-Baselines3 where SB3 has the same idea (`learning_rate`,
+`buffer_size`, `learning_starts`, `batch_size`, `target_update_interval`,
+`exploration_final_eps`, `net_arch`, `max_grad_norm`); the KFDQN-specific ones follow
+the paper (`h1`, `h2`, `m_start`/`m_end`, `guided_episodes` = ep_t). `default_config`
+gives the paper's settings per env (see /shared/design/kfdqn-algorithm.md) and sensible
+ones for any other env with a Discrete action space and a Box observation.
+
+The config is written into each run directory as `config.toml` (flat keys), read back
+on `--resume` and by `kfdqn eval`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from kfdqn.errors import ConfigError, UnreadableFileError
+
+try:
+    import tomllib
+except ImportError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+ALGORITHMS: tuple[str, ...] = (
+    "kfdqn",
+    "dqn",
+    "double-dqn",
+    "dueling-dqn",
+    "reinforce",
+    "actor-critic",
+)
+"""Every `--algo` value."""
+
+ABLATIONS: tuple[str, ...] = ("no-hyas", "no-hyl", "no-update", "no-pretrain")
+"""KFDQN ablation switches (the paper's section 5.2.5 / 5.3.4 plus two more)."""
+
+KNOWLEDGE_INITS: tuple[str, ...] = ("rules", "random")
+
+
+@dataclass
+class TrainConfig:
+    """Everything that decides a training run. Same config + same seed → same numbers."""
+
+    env_id: str = "CartPole-v0"
+    """The environment: a Gymnasium id, `module:Class`, or a project env (`robot-goal`)."""
+
+    algo: str = "kfdqn"
+    """One of: kfdqn, dqn, double-dqn, dueling-dqn, reinforce, actor-critic."""
+
+    seed: int = 0
+    """Seeds network initialisation, replay sampling, exploration and every episode's
+    env reset (episode i resets with a seed derived from (seed, i))."""
+
+    episodes: int = 500
+    """Number of training episodes."""
+
+    max_episode_steps: int = 0
+    """Time limit per episode; 0 keeps the env's own limit (CartPole-v0 and
+    MountainCar-v0: 200)."""
+
+    net_arch: list[int] = field(default_factory=lambda: [128])
+    """Hidden layer sizes of the Q-network (and of the policy / value networks)."""
+
+    learning_rate: float = 2e-3
+    """Adam step size of the Q-network (policy network for reinforce/actor-critic)."""
+
+    gamma: float = 0.98
+    """Discount factor."""
+
+    buffer_size: int = 10_000
+    """Replay buffer capacity (transitions)."""
+
+    learning_starts: int = 500
+    """Updates begin once the buffer holds this many transitions (the paper's
+    "minimal size")."""
+
+    batch_size: int = 64
+    """Transitions per gradient update."""
+
+    train_freq: int = 1
+    """Env steps between gradient updates (1: one update per step, as in the paper)."""
+
+    target_update_interval: int = 10
+    """Gradient updates between copies ω⁻ ← ω of the target network. The paper does
+    not give it; 10 is our choice (the common setting for these hyperparameters)."""
+
+    max_grad_norm: float = 0.0
+    """Clip the Q-network gradient norm to this value; 0 disables clipping (paper)."""
+
+    exploration_initial_eps: float = 0.01
+    """ε of ε-greedy (DQN baselines, and KFDQN's `no-hyas` stage 2) at the start."""
+
+    exploration_final_eps: float = 0.01
+    """ε at the end of the decay; equal to the initial value means a constant ε
+    (the paper: 0.01)."""
+
+    exploration_fraction: float = 0.0
+    """Fraction of the training episodes over which ε decays linearly."""
+
+    h1: float = 0.1
+    """HYAS weight of the knowledge's probabilities (eq. 16)."""
+
+    h2: float = 0.08
+    """HYAS weight of softmax(Q) (eq. 16)."""
+
+    hyas_eps: float = 0.01
+    """HYAS's `e`: the probability that stage 2 takes the knowledge's action a_f
+    instead of the hybrid action (Algorithm 1)."""
+
+    m_start: float = 0.95
+    """HYL weight m of max_a' Q_ω⁻(s', a') when stage 2 begins; m follows
+    m = m_end + (m_start − m_end)·exp(−i), i = episodes since stage 2 began; n = 1 − m."""
+
+    m_end: float = 0.35
+    """The value m decays to (m_start = m_end gives a fixed m)."""
+
+    guided_episodes: int = 50
+    """ep_t: episodes of stage 1, where the knowledge acts alone and Q is pretrained by
+    cross-entropy on the knowledge's actions (eq. 19)."""
+
+    knowledge_sync: int = 10
+    """Episodes between syncs θ ← θ⁻ of the guiding knowledge from its learning copy.
+    The paper does not give it; 10 is our choice."""
+
+    knowledge_learning_rate: float = 2e-3
+    """Adam step size of the learning copy θ⁻ (eq. 13)."""
+
+    knowledge_init: str = "rules"
+    """How θ⁻ starts: "rules" (a copy of the compiled rules) or "random" (the paper's
+    Algorithm 2: uniform between the smallest and largest rule score)."""
+
+    learn_memberships: bool = False
+    """Let the knowledge update also move the membership-function parameters."""
+
+    ablations: list[str] = field(default_factory=list)
+    """KFDQN ablations: no-hyas (stage 2 is ε-greedy on Q), no-hyl (plain DQN target),
+    no-update (knowledge frozen), no-pretrain (stage 1 skipped)."""
+
+    terminal_on_truncation: bool = False
+    """Treat a time-limit truncation as terminal (no bootstrap), as the paper's code
+    did (`done = terminated or truncated`). Default: bootstrap through truncation."""
+
+    critic_learning_rate: float = 1e-2
+    """Adam step size of the value network of actor-critic."""
+
+    checkpoint_every: int = 10
+    """Episodes between checkpoints (a checkpoint is also written at the end)."""
+
+    eval_episodes: int = 100
+    """Default number of greedy test episodes of `kfdqn eval`."""
+
+    eval_seed: int = 1
+    """Default seed of `kfdqn eval` (the paper tests with seed 1; training resets use
+    seeds derived from (seed, episode), never this one)."""
+
+    def validate(self) -> TrainConfig:
+        """Raise ConfigError on values that cannot work; return self."""
+        problems: list[str] = []
+        if self.algo not in ALGORITHMS:
+            problems.append(f"algo {self.algo!r} is not one of {', '.join(ALGORITHMS)}")
+        unknown = [a for a in self.ablations if a not in ABLATIONS]
+        if unknown:
+            problems.append(
+                f"unknown ablation(s) {', '.join(unknown)}; valid: {', '.join(ABLATIONS)}"
+            )
+        if self.knowledge_init not in KNOWLEDGE_INITS:
+            problems.append(f"knowledge_init must be one of {', '.join(KNOWLEDGE_INITS)}")
+        for name in ("episodes", "buffer_size", "batch_size", "train_freq",
+                     "target_update_interval", "knowledge_sync", "checkpoint_every",
+                     "eval_episodes"):
+            if getattr(self, name) < 1:
+                problems.append(f"{name} must be at least 1")
+        for name in ("learning_starts", "guided_episodes", "max_episode_steps"):
+            if getattr(self, name) < 0:
+                problems.append(f"{name} must be 0 or more")
+        if not self.net_arch or any(size < 1 for size in self.net_arch):
+            problems.append("net_arch must list one or more positive layer sizes")
+        for name in ("learning_rate", "knowledge_learning_rate", "critic_learning_rate"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                problems.append(f"{name} must be a positive number")
+        for name in ("gamma", "hyas_eps", "m_start", "m_end", "exploration_initial_eps",
+                     "exploration_final_eps", "exploration_fraction"):
+            value = getattr(self, name)
+            if not (0.0 <= value <= 1.0):
+                problems.append(f"{name} must lie in [0, 1]")
+        if self.batch_size > self.buffer_size:
+            problems.append("batch_size cannot exceed buffer_size")
+        if problems:
+            raise ConfigError(
+                "bad training config: " + "; ".join(problems),
+                hint="fix the value with --set key=value or in the --config file",
+            )
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in fields(TrainConfig))
+
+
+# ---------------------------------------------------------------------------
+# Defaults per env
+
+
+def _family(env_id: str) -> str:
+    name = env_id.split(":")[-1].lower()
+    if name.startswith("cartpole"):
+        return "cartpole"
+    if name.startswith("mountaincar") and "continuous" not in name:
+        return "mountaincar"
+    if name in ("robot-goal", "robot-obstacle"):
+        return name
+    return "other"
+
+
+def default_config(env_id: str, algo: str = "kfdqn") -> TrainConfig:
+    """The paper's settings for CartPole, MountainCar and the robot envs; for any other
+    Discrete/Box env the paper's shared settings with a decaying ε (a constant ε of
+    0.01 explores too little for an arbitrary task)."""
+    config = TrainConfig(env_id=env_id, algo=algo)
+    family = _family(env_id)
+    if family == "mountaincar":
+        # Paper 5.3.3: more trust in the knowledge.
+        config.h1, config.h2 = 0.4, 0.6
+        config.m_start = config.m_end = 0.8
+    elif family in ("robot-goal", "robot-obstacle"):
+        # Paper Table 8 where it gives a value; the network (Fig. 25 is not in the
+        # text), h1/h2, m and ep_t are our choice: MountainCar's knowledge-trusting
+        # settings, as goal reaching is a long-horizon task the rules already solve
+        # roughly.
+        config.net_arch = [256, 256]
+        config.learning_rate = 1e-4
+        config.knowledge_learning_rate = 1e-4
+        config.gamma = 0.99
+        config.learning_starts = 1500
+        config.batch_size = 256
+        config.episodes = 500 if family == "robot-goal" else 1000
+        config.h1, config.h2 = 0.4, 0.6
+        config.m_start = config.m_end = 0.8
+        config.target_update_interval = 100
+    elif family == "other":
+        config.exploration_initial_eps = 1.0
+        config.exploration_final_eps = 0.05
+        config.exploration_fraction = 0.5
+    return config
+
+
+# ---------------------------------------------------------------------------
+# Overrides: --config FILE.toml and --set key=value
+
+
+def _coerce(name: str, raw: Any, current: Any) -> Any:
+    """Turn a TOML / --set value into the field's type, or raise ConfigError."""
+    def bad(expected: str) -> ConfigError:
+        return ConfigError(f"{name} = {raw!r}: expected {expected}",
+                           hint=f"e.g. --set {name}={_example(current)}")
+
+    if isinstance(current, bool):
+        if isinstance(raw, bool):
+            return raw
+        if isinstance(raw, str) and raw.lower() in ("true", "false", "1", "0", "yes", "no"):
+            return raw.lower() in ("true", "1", "yes")
+        raise bad("true or false")
+    if isinstance(current, int):
+        if isinstance(raw, bool):
+            raise bad("an integer")
+        if isinstance(raw, int):
+            return raw
+        if isinstance(raw, float) and raw.is_integer():
+            return int(raw)
+        if isinstance(raw, str):
+            try:
+                return int(raw.replace("_", ""))
+            except ValueError:
+                pass
+        raise bad("an integer")
+    if isinstance(current, float):
+        if isinstance(raw, (int, float)) and not isinstance(raw, bool):
+            return float(raw)
+        if isinstance(raw, str):
+            try:
+                return float(raw)
+            except ValueError:
+                pass
+        raise bad("a number")
+    if isinstance(current, list):
+        items = raw
+        if isinstance(raw, str):
+            items = [part.strip() for part in re.split(r"[,\s]+", raw.strip("[] ")) if part]
+        if not isinstance(items, list):
+            raise bad("a list")
+        element = int if name == "net_arch" else str
+        try:
+            return [element(item) if element is str else int(item) for item in items]
+        except (TypeError, ValueError):
+            raise bad("a list of integers" if element is int else "a list") from None
+    if isinstance(current, str):
+        if isinstance(raw, str):
+            return raw
+        raise bad("a string")
+    raise bad(type(current).__name__)
+
+
+def _example(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true"
+    if isinstance(value, list):
+        return ",".join(str(v) for v in value) or "a,b"
+    return str(value)
+
+
+def _unknown_key(name: str) -> ConfigError:
+    import difflib
+
+    close = difflib.get_close_matches(name, FIELD_NAMES, n=3)
+    hint = (f"did you mean {' or '.join(close)}? " if close else "") + (
+        "valid keys: " + ", ".join(FIELD_NAMES))
+    return ConfigError(f"unknown config key {name!r}", hint=hint)
+
+
+def apply_overrides(config: TrainConfig, values: dict[str, Any]) -> TrainConfig:
+    """Return a copy of `config` with `values` (key → raw value) applied; unknown keys
+    and values of the wrong type raise ConfigError naming the valid keys."""
+    updated = dataclasses.replace(config)
+    for name, raw in values.items():
+        key = name.strip().replace("-", "_")
+        if key not in FIELD_NAMES:
+            raise _unknown_key(name)
+        setattr(updated, key, _coerce(key, raw, getattr(config, key)))
+    return updated
+
+
+def parse_set_options(items: list[str]) -> dict[str, Any]:
+    """`["gamma=0.99", "net_arch=256,256"]` → {"gamma": 0.99, "net_arch": "256,256"}.
+    A value is read as TOML where it parses (numbers, true/false, [lists]), else kept
+    as the raw string."""
+    values: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected key=value",
+                              hint="e.g. --set gamma=0.99")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        if key.replace("-", "_") not in FIELD_NAMES:
+            raise _unknown_key(key)
+        try:
+            value: Any = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        values[key] = value
+    return values
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Read a config TOML file (flat keys, or everything under a [train] table)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as error:
+        raise UnreadableFileError(f"cannot read {path}: {error}") from error
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(f"{path}: not valid TOML: {error}") from error
+    if set(data) == {"train"} and isinstance(data["train"], dict):
+        data = data["train"]
+    return data
+
+
+def load_config_file(path: Path, base: TrainConfig | None = None) -> TrainConfig:
+    """A config from a TOML file, over `base` (or over the env's defaults when the file
+    names `env_id`/`algo`)."""
+    data = read_toml(path)
+    if base is None:
+        base = default_config(str(data.get("env_id", "CartPole-v0")),
+                              str(data.get("algo", "kfdqn")))
+    return apply_overrides(base, data)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else (
+            "inf" if value > 0 else "-inf"))
+    if isinstance(value, str):
+        escaped = value.replace("\\", "\\\\").replace('"', '\\"')
+        return f'"{escaped}"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} to TOML")
+
+
+def dumps_toml(config: TrainConfig) -> str:
+    """The config as flat TOML, one `key = value` per field, in field order."""
+    lines = ["# kfdqn training config (resolved); `kfdqn train --config` reads it back"]
+    for name, value in config.to_dict().items():
+        lines.append(f"{name} = {_toml_value(value)}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,123 @@
+"""`evaluate(run_dir, episodes, seed)`: greedy test episodes of a trained agent.
+
+The agent is rebuilt from the run directory (`config.toml`, `rules.kfr`,
+`checkpoints/last.pt`) and acts without exploration. Seeding follows the paper's test
+(section 5.4): the env is reset once with `seed` (default: the config's `eval_seed`, 1)
+and then runs on from there; training resets use seeds derived from (seed, episode),
+so test start states are ones training did not see.
+
+Policies: `agent` (default) — the agent's own greedy rule: argmax Q for the DQN family
+and no-hyas KFDQN, the hybrid action h1·softmax(kf) + h2·softmax(Q) for KFDQN, the
+most probable action for the policy-gradient agents; `q` — argmax Q; `knowledge` —
+the guiding knowledge's action a_f.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kfdqn.errors import UsageError
+
+POLICIES = ("agent", "q", "knowledge")
+
+
+def load_agent(run_dir: Path):
+    """(config, agent) of a run directory, with the last checkpoint loaded."""
+    import torch
+
+    from kfdqn.agents import build_agent
+    from kfdqn.envs.lookup import make_env
+    from kfdqn.training.checkpoint import load_checkpoint
+    from kfdqn.training.config import TrainConfig, load_config_file
+    from kfdqn.training.run import (
+        CHECKPOINT_DIR,
+        CONFIG_NAME,
+        RULES_NAME,
+        compile_rules,
+        env_spaces,
+        load_rules,
+    )
+
+    run_dir = Path(run_dir)
+    if not (run_dir / CONFIG_NAME).is_file():
+        raise UsageError(f"{run_dir} is not a run directory (no {CONFIG_NAME})",
+                         hint="pass the --out directory of a `kfdqn train` run")
+    config = load_config_file(run_dir / CONFIG_NAME, base=TrainConfig())
+    env = make_env(config.env_id)
+    obs_dim, n_actions = env_spaces(env)
+    knowledge = None
+    if config.algo == "kfdqn":
+        tree = load_rules(run_dir / RULES_NAME, env)
+        knowledge = compile_rules(tree, n_actions, obs_dim, config)
+    env.close()
+    torch.set_num_threads(1)
+    agent = build_agent(config, obs_dim, n_actions, np.random.default_rng(0), knowledge)
+    payload = load_checkpoint(run_dir / CHECKPOINT_DIR)
+    agent.load_state_dict(payload["agent"])
+    return config, agent
+
+
+def evaluate(run_dir: Path, episodes: int | None = None, seed: int | None = None,
+             policy: str = "agent") -> dict[str, Any]:
+    """Run `episodes` greedy test episodes; return success rate, mean/std/min/max of
+    the return and the per-episode returns."""
+    from kfdqn.envs.lookup import make_env
+    from kfdqn.training.loop import success_of
+
+    if policy not in POLICIES:
+        raise UsageError(f"unknown policy {policy!r}", hint=f"one of {', '.join(POLICIES)}")
+    config, agent = load_agent(run_dir)
+    if policy == "knowledge" and config.algo != "kfdqn":
+        raise UsageError("policy 'knowledge' needs a KFDQN run")
+    if policy == "q" and config.algo in ("reinforce", "actor-critic"):
+        raise UsageError(f"policy 'q' needs a Q-network; {config.algo} has none")
+    episodes = config.eval_episodes if episodes is None else episodes
+    if episodes < 1:
+        raise UsageError("--episodes must be at least 1")
+    seed = config.eval_seed if seed is None else seed
+    if config.algo == "kfdqn":
+        def choose(obs: np.ndarray) -> int:
+            return agent.greedy_action(obs, policy)
+    else:
+        choose = agent.greedy_action
+
+    env = make_env(config.env_id)
+    returns, lengths, successes = [], [], []
+    try:
+        for index in range(episodes):
+            obs, info = env.reset(seed=seed if index == 0 else None)
+            obs = np.asarray(obs, dtype=np.float32)
+            total, length = 0.0, 0
+            terminated = truncated = False
+            while not (terminated or truncated):
+                obs, reward, terminated, truncated, info = env.step(choose(obs))
+                obs = np.asarray(obs, dtype=np.float32)
+                total += float(reward)
+                length += 1
+                if config.max_episode_steps and length >= config.max_episode_steps:
+                    truncated = True
+            returns.append(total)
+            lengths.append(length)
+            successes.append(success_of(config.env_id, terminated, truncated, info))
+    finally:
+        env.close()
+    returns_arr = np.asarray(returns)
+    known = [s for s in successes if s is not None]
+    return {
+        "run_dir": str(run_dir),
+        "algo": config.algo,
+        "env_id": config.env_id,
+        "policy": policy,
+        "episodes": episodes,
+        "seed": seed,
+        "success_rate": (sum(known) / len(known)) if known else None,
+        "mean_return": float(returns_arr.mean()),
+        "std_return": float(returns_arr.std()),
+        "min_return": float(returns_arr.min()),
+        "max_return": float(returns_arr.max()),
+        "mean_length": float(np.mean(lengths)),
+        "returns": returns,
+    }

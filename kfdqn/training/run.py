@@ -1,0 +1,274 @@
+"""`train(config, rules_path, out_dir)`: one training run into one run directory.
+
+Run directory layout (TEAM.md): `config.toml` (the resolved config), `rules.kfr` (the
+exact bytes of the rule file used, KFDQN only), `metrics.jsonl`, `checkpoints/last.pt`,
+`summary.json`, and `learned.kfr` (KFDQN, written by the exporter once it exists; see
+`write_learned_rules`).
+
+Everything that can be wrong with the input is checked before the first episode: the
+env is built (unknown ids get close names), its spaces must be Discrete actions and a
+flat Box observation, the rules are checked against those spaces, the config is
+validated. The function is importable and safe to call from a worker process (it sets
+torch to one thread and keeps no global state besides torch's RNG).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kfdqn.errors import ConfigError, KfdqnError, UsageError
+from kfdqn.training.checkpoint import (
+    CHECKPOINT_NAME,
+    atomic_write_bytes,
+    atomic_write_text,
+    load_checkpoint,
+    save_checkpoint,
+)
+from kfdqn.training.config import TrainConfig, dumps_toml, load_config_file
+
+CONFIG_NAME = "config.toml"
+RULES_NAME = "rules.kfr"
+METRICS_NAME = "metrics.jsonl"
+SUMMARY_NAME = "summary.json"
+LEARNED_NAME = "learned.kfr"
+CHECKPOINT_DIR = "checkpoints"
+
+
+class RunDirExistsError(UsageError):
+    """The output directory already holds a run and --resume was not given."""
+
+
+def env_spaces(env) -> tuple[int, int]:
+    """(obs_dim, n_actions) of an env with a Discrete action space and a 1-D Box
+    observation; anything else is a ConfigError."""
+    import gymnasium
+
+    action_space, obs_space = env.action_space, env.observation_space
+    if not isinstance(action_space, gymnasium.spaces.Discrete):
+        raise ConfigError(
+            f"env {env.spec.id if env.spec else env!r} has a {type(action_space).__name__} "
+            "action space; kfdqn trains on Discrete actions only",
+            hint="pick an env with discrete actions (e.g. CartPole-v1, MountainCar-v0)")
+    if not isinstance(obs_space, gymnasium.spaces.Box) or len(obs_space.shape) != 1:
+        raise ConfigError(
+            f"env observation space {obs_space} is not a flat Box",
+            hint="wrap the env so that it returns a 1-D float vector")
+    return int(obs_space.shape[0]), int(action_space.n)
+
+
+def load_rules(rules_path: Path, env):
+    """Check the rule file against the env's spaces (raises DiagnosticsError with the
+    diagnostics before any training) and compile it."""
+    from kfdqn.dsl import load_file
+    from kfdqn.dsl.binding import spaces_of
+
+    return load_file(Path(rules_path), spaces_of(env))
+
+
+def compile_rules(tree, n_actions: int, obs_dim: int, config: TrainConfig):
+    from kfdqn.fuzzy import compile_knowledge
+
+    return compile_knowledge(tree, n_actions=n_actions, obs_dim=obs_dim,
+                             learn_memberships=config.learn_memberships)
+
+
+def rules_env_id(rules_path: Path) -> str | None:
+    """The env a rule file names in its `knowledge NAME for ENV` header, if any."""
+    from kfdqn.dsl import load_file
+
+    header = load_file(Path(rules_path)).header
+    return header.env.text if header is not None and header.env is not None else None
+
+
+def write_learned_rules(run_dir: Path, agent, tree, rules_text: str) -> Path | None:
+    """The exporter's hook: `kfdqn.export.export_learned(tree, knowledge, source_text)`
+    writes the guiding knowledge's learned values into the run's rule text, saved as
+    `learned.kfr`. Without the exporter nothing is written (never a placeholder)."""
+    try:
+        from kfdqn import export  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    export_learned = getattr(export, "export_learned", None)
+    if export_learned is None:
+        return None
+    text = export_learned(tree, agent.guide, rules_text)
+    path = Path(run_dir) / LEARNED_NAME
+    atomic_write_text(path, text)
+    return path
+
+
+def _truncate_metrics(path: Path, keep_lines: int) -> None:
+    """Keep the first `keep_lines` complete lines of metrics.jsonl (those the checkpoint
+    knows about); later ones, and a torn last line, belong to lost work."""
+    data = path.read_bytes() if path.exists() else b""
+    lines = data.split(b"\n")
+    complete = lines[:-1]  # the piece after the last newline is torn or empty
+    if len(complete) < keep_lines:
+        raise KfdqnError(f"{path} holds {len(complete)} episodes but the checkpoint "
+                         f"expects {keep_lines}", hint="the run directory was edited")
+    kept = b"".join(line + b"\n" for line in complete[:keep_lines])
+    atomic_write_bytes(path, kept)
+
+
+def _summary(config: TrainConfig, run_dir: Path, records: list[dict[str, Any]],
+             learned: Path | None, rules_source: str | None) -> dict[str, Any]:
+    returns = np.array([r["return"] for r in records], dtype=np.float64)
+    successes = [r["success"] for r in records if r["success"] is not None]
+    wall = records[-1]["wall_time"] if records else 0.0
+    steps = records[-1]["env_steps"] if records else 0
+    return {
+        "run_dir": str(run_dir),
+        "algo": config.algo,
+        "env_id": config.env_id,
+        "seed": config.seed,
+        "ablations": list(config.ablations),
+        "episodes": len(records),
+        "env_steps": steps,
+        "wall_time": wall,
+        "steps_per_second": steps / wall if wall > 0 else None,
+        "total_return": float(returns.sum()) if len(returns) else 0.0,
+        "mean_return": float(returns.mean()) if len(returns) else None,
+        "mean_return_last_100": float(returns[-100:].mean()) if len(returns) else None,
+        "success_rate": (sum(successes) / len(successes)) if successes else None,
+        "checkpoint": f"{CHECKPOINT_DIR}/{CHECKPOINT_NAME}",
+        "learned_rules": learned.name if learned else None,
+        "rules_path": rules_source,
+    }
+
+
+def _read_records(path: Path) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def train(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: bool = False,
+          progress: bool = True) -> dict[str, Any]:
+    """Train `config.algo` on `config.env_id` into `out_dir`; return the summary.
+
+    `resume=True` continues the run in `out_dir` from its last checkpoint with the
+    config saved there (only `episodes` is taken from `config`, so a run can be
+    extended), and `metrics.jsonl` is cut back to the checkpoint's episode first: the
+    result is the same file an uninterrupted run writes."""
+    import torch
+
+    from kfdqn.agents import build_agent
+    from kfdqn.envs.lookup import make_env
+    from kfdqn.training.loop import DivergedAt, run_episodes
+    from kfdqn.training.progress import TrainingProgress
+
+    out_dir = Path(out_dir)
+    run_rules = out_dir / RULES_NAME
+    if resume:
+        if not (out_dir / CONFIG_NAME).is_file():
+            raise UsageError(f"{out_dir} is not a run directory (no {CONFIG_NAME})",
+                             hint="pass the --out directory of the run to resume")
+        saved = load_config_file(out_dir / CONFIG_NAME, base=TrainConfig())
+        saved.episodes = config.episodes
+        config = saved
+        rules_path = run_rules if run_rules.is_file() else None
+        rules_source = None
+    else:
+        rules_source = str(Path(rules_path).resolve()) if rules_path is not None else None
+        if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
+            raise RunDirExistsError(
+                f"{out_dir} already exists; refusing to overwrite it",
+                hint="add --resume to continue that run, or pick another --out")
+    config.validate()
+    torch.set_num_threads(1)
+
+    env = make_env(config.env_id)
+    try:
+        obs_dim, n_actions = env_spaces(env)
+        knowledge = tree = None
+        rules_bytes = b""
+        if config.algo == "kfdqn":
+            if rules_path is None:
+                raise UsageError("KFDQN needs a rule file", hint="pass --rules FILE.kfr")
+            tree = load_rules(rules_path, env)
+            rules_bytes = Path(rules_path).read_bytes()
+            knowledge = compile_rules(tree, n_actions, obs_dim, config)
+
+        torch.manual_seed(config.seed)
+        agent_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 1]))
+        agent = build_agent(config, obs_dim, n_actions, agent_rng, knowledge)
+
+        checkpoints = out_dir / CHECKPOINT_DIR
+        metrics_path = out_dir / METRICS_NAME
+        start_episode, env_steps, wall_offset = 0, 0, 0.0
+        if resume:
+            payload = load_checkpoint(checkpoints)
+            agent.load_state_dict(payload["agent"])
+            torch.set_rng_state(payload["torch_rng"])
+            env_random = getattr(env.unwrapped, "np_random", None)
+            if env_random is not None and payload.get("env_np_random") is not None:
+                env_random.bit_generator.state = payload["env_np_random"]
+            rules_source = payload.get("rules_source")
+            start_episode = int(payload["episode"])
+            env_steps = int(payload["env_steps"])
+            wall_offset = float(payload["wall_time"])
+            _truncate_metrics(metrics_path, start_episode)
+        else:
+            checkpoints.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(out_dir / CONFIG_NAME, dumps_toml(config))
+            if config.algo == "kfdqn":
+                atomic_write_bytes(run_rules, rules_bytes)
+            atomic_write_bytes(metrics_path, b"")
+
+        last_checkpoint = {"episode": start_episode if resume else None}
+
+        def checkpoint(next_episode: int, steps: int, wall: float) -> None:
+            env_random = getattr(env.unwrapped, "np_random", None)
+            save_checkpoint(checkpoints, {
+                "episode": next_episode,
+                "env_steps": steps,
+                "wall_time": wall,
+                "agent": agent.state_dict(),
+                "torch_rng": torch.get_rng_state(),
+                "env_np_random": env_random.bit_generator.state if env_random is not None
+                else None,
+                "rules_source": rules_source,
+            })
+            last_checkpoint["episode"] = next_episode
+
+        label = f"{config.algo} {config.env_id} seed {config.seed}"
+        with open(metrics_path, "a", encoding="utf-8") as metrics_file, TrainingProgress(
+                config.episodes, start_episode, env_steps, progress, label) as bar:
+            try:
+                run_episodes(env, agent, config, start_episode, metrics_file, env_steps,
+                             wall_offset, on_episode=bar.update, on_checkpoint=checkpoint)
+            except DivergedAt as diverged:
+                kept = last_checkpoint["episode"]
+                where = (f"the last good checkpoint ({out_dir / CHECKPOINT_DIR / CHECKPOINT_NAME},"
+                         f" after episode {kept - 1}) is kept" if kept
+                         else "no checkpoint had been written yet")
+                raise DivergedAt(
+                    f"{diverged.message}; training stopped, {where}",
+                    diverged.episode,
+                    hint="lower learning_rate (e.g. --set learning_rate=1e-4) or set "
+                         "max_grad_norm, then start a new run",
+                ) from None
+    finally:
+        env.close()
+
+    learned = None
+    if config.algo == "kfdqn":
+        learned = write_learned_rules(out_dir, agent, tree, rules_bytes.decode("utf-8-sig"))
+    summary = _summary(config, out_dir, _read_records(metrics_path), learned, rules_source)
+    atomic_write_text(out_dir / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def default_run_dir(config: TrainConfig, root: Path = Path("runs")) -> Path:
+    """`runs/<algo>-<env>-s<seed>-<n>` with the first free n."""
+    safe_env = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in config.env_id)
+    base = f"{config.algo}-{safe_env}-s{config.seed}"
+    n = 1
+    while (root / f"{base}-{n}").exists():
+        n += 1
+    return root / f"{base}-{n}"
+
+
+__all__ = ["train", "default_run_dir", "env_spaces", "RunDirExistsError"]
