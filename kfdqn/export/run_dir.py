@@ -62,28 +62,19 @@ def _load_payload(path: Path) -> dict[str, Any]:
     return payload
 
 
-def recorded_source(run_dir: Path) -> Path | None:
-    """The rule file a run was started from, if the run recorded it (config key
-    `rules_path`, or `rules_path` in summary.json)."""
+def recorded_source(run_dir: Path, payload: dict[str, Any]) -> Path | None:
+    """The rule file a run was started from, as the run recorded it: `rules_source` in
+    the checkpoint (there mid-run), else `rules_path` in summary.json."""
     import json
 
-    from kfdqn.training.config import read_toml
-
-    values: dict[str, Any] = {}
-    config = run_dir / "config.toml"
-    if config.is_file():
-        values = read_toml(config)
-    source = values.get("rules_path")
+    source = payload.get("rules_source")
     summary = run_dir / "summary.json"
     if not source and summary.is_file():
         try:
             source = json.loads(summary.read_text(encoding="utf-8")).get("rules_path")
         except (ValueError, OSError, AttributeError):
             source = None
-    if not source:
-        return None
-    path = Path(str(source))
-    return path if path.is_absolute() else (run_dir / path)
+    return Path(str(source)) if source else None
 
 
 def load_run_knowledge(run_dir: Path, checkpoint: Path | None = None) -> RunKnowledge:
@@ -132,4 +123,4 @@ def load_run_knowledge(run_dir: Path, checkpoint: Path | None = None) -> RunKnow
     episode = payload.get("episode")
     return RunKnowledge(run_dir, rules_path, rules_text, knowledge, checkpoint,
                         int(episode) if episode is not None else None,
-                        recorded_source(run_dir))
+                        recorded_source(run_dir, payload))
