@@ -7,6 +7,7 @@ knows exactly what must change. (Exports of real training runs: test_export_run.
 from __future__ import annotations
 
 import difflib
+from pathlib import Path
 
 import pytest
 import torch
@@ -17,6 +18,8 @@ from kfdqn.export import export_text
 from kfdqn.export.exporter import ExportError
 from kfdqn.export.numbers import format_float32, nearest_term
 from kfdqn.fuzzy import compile_knowledge
+
+RULES = Path(__file__).resolve().parent.parent / "rules"
 
 # Every construct the exporter has to step around: comments in odd places, a BOM-less
 # file with lowercase keywords in one rule, per-action terms, a learned consequent and a
@@ -82,8 +85,8 @@ def test_untrained_module_exports_the_input_byte_for_byte(learn, newline, bom):
 
 
 def test_shipped_rule_files_export_unchanged():
-    for path in ("rules/cartpole.kfr", "rules/mountaincar.kfr"):
-        text = open(path, encoding="utf-8", newline="").read()
+    for name in ("cartpole.kfr", "mountaincar.kfr"):
+        text = (RULES / name).read_bytes().decode("utf-8")
         assert export_text(text, _module(text, n_actions=None)).text == text
 
 

@@ -1,9 +1,10 @@
 """A semantic diff of two `.kfr` files: what the knowledge says differently, not which
 characters moved (no torch here).
 
-Rules are matched by name; the rules left over are matched by position when at least
-one of the two is unnamed (so naming a rule, or editing an unnamed one, is a change, not
-a removal plus an addition). For each matched rule the report gives the score θ[a, k]
+Rules are matched by name; a rule left over is matched to one with the very same
+condition (a rename, or a name given to an unnamed rule), and the unnamed rules left
+after that by their order (an unnamed rule whose condition was edited). Only what is
+left is reported as added or removed. For each matched rule the report gives the score θ[a, k]
 every action gets in each file (the `@` value, else the term's number, else the
 action's default), the actions whose score moved, the consequents whose term changed
 (the term a rule leaves to the default counts as the default term), whether the rule's
@@ -162,20 +163,30 @@ def _preferred(view: _RuleView) -> str | None:
 
 
 def _match(a: list[_RuleView], b: list[_RuleView]) -> list[tuple[int | None, int | None]]:
-    by_name_b = {v.rule.name.text: k for k, v in enumerate(b) if v.rule.name is not None}
+    """Pairs (index in a, index in b); None on one side for a removed / added rule."""
     pairs: dict[int, int] = {}
+    by_name_b = {v.rule.name.text: k for k, v in enumerate(b) if v.rule.name is not None}
     for k, view in enumerate(a):
         if view.rule.name is not None and view.rule.name.text in by_name_b:
             pairs[k] = by_name_b[view.rule.name.text]
-    taken_b = set(pairs.values())
+
+    def left_b() -> list[int]:
+        taken = set(pairs.values())
+        return [k for k in range(len(b)) if k not in taken]
+
+    # A rule renamed (or named for the first time) keeps its condition.
     for k, view in enumerate(a):
-        if k in pairs or k >= len(b) or k in taken_b:
-            continue
-        if view.rule.name is None or b[k].rule.name is None:
-            pairs[k] = k
-            taken_b.add(k)
+        if k not in pairs and (view.rule.name is None or view.rule.name.text not in by_name_b):
+            same = [j for j in left_b() if b[j].rule.antecedent == view.rule.antecedent]
+            if same:
+                pairs[k] = same[0]
+    # Unnamed rules whose condition changed: by their order among the unnamed left over.
+    unnamed_a = [k for k, v in enumerate(a) if k not in pairs and v.rule.name is None]
+    unnamed_b = [j for j in left_b() if b[j].rule.name is None]
+    pairs.update(zip(unnamed_a, unnamed_b, strict=False))
+    taken_b = set(pairs.values())
     out: list[tuple[int | None, int | None]] = [(k, pairs.get(k)) for k in range(len(a))]
-    out += [(None, k) for k in range(len(b)) if k not in taken_b]
+    out += [(None, j) for j in range(len(b)) if j not in taken_b]
     return out
 
 
@@ -199,8 +210,10 @@ def _rule_diff(va: _RuleView, vb: _RuleView) -> RuleDiff | None:
         vb.label, "changed", va.label, vb.label, scores, terms, _preferred(va), _preferred(vb),
         va.rule.antecedent != vb.rule.antecedent, _weight(va.rule), _weight(vb.rule),
     )
+    # An unnamed rule's label is its position: other rules coming and going shift it.
+    renamed = va.rule.name != vb.rule.name
     if not (scores or terms or diff.condition_changed or diff.weight_a != diff.weight_b
-            or va.label != vb.label):
+            or renamed):
         return None
     return diff
 
