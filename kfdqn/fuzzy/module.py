@@ -1,12 +1,19 @@
 """`FuzzyKnowledge`: the compiled rule base as a trainable `torch.nn.Module`.
 
-    obs [B, D] -> features [B, C] -> memberships [B, S] -> leaves [B, L]
-               -> circuit levels -> firing [B, R] -> zeta [B, R] -> scores [B, A]
+    obs [B, D] -> features [C, B] -> memberships [S, B] -> leaves [L, B]
+               -> circuit levels -> firing [R, B] -> zeta [R, B] -> scores [B, A]
 
 with `zeta_k = f_k / (sum_j f_j + eps)` and `scores = zeta @ theta.T` (the paper's
 `kf(s) = theta zeta(s)`). Every stage is a handful of batched ops over index tensors
-built at compile time (see `kfdqn.fuzzy.spec`); the only Python loop in `forward` is
-over circuit levels (1 for a file of plain AND rules, one more per nesting level).
+built at compile time (see `kfdqn.fuzzy.spec`); the only Python loops in `forward` run
+over circuit levels and, within a level, over groups of nodes of the same operator and
+arity (a file of plain 4-condition AND rules is one level with one group).
+
+Inside, values are node-major (`[N, B]`, batch innermost): gathering a node's inputs
+then copies contiguous rows, which is what makes a 10,000-rule base cheap. Within a
+level the nodes are grouped, roots first, so the rules' firing strengths come out in
+"circuit order"; θ is read in that order through a fixed permutation (θ itself, and
+everything the module returns, stays in the file's rule order).
 """
 
 from __future__ import annotations
@@ -46,6 +53,27 @@ class LearnedValues:
     theta: dict[tuple[str, str], float]
 
 
+@dataclass(frozen=True)
+class _Group:
+    """Nodes of one level sharing operator and arity: `idx` lists their inputs
+    slot-major (all first inputs, then all second inputs, ...). Root groups feed the
+    firing strengths; the others feed the next level."""
+
+    op: str
+    arity: int
+    idx: str
+    """Name of the index buffer."""
+    root: bool
+
+
+@dataclass(frozen=True)
+class _Level:
+    negated_rows: str | None
+    """Name of the buffer of source rows some node reads negated (`1 - v`); those are
+    appended to the source, so a negated input is just another row."""
+    groups: tuple[_Group, ...]
+
+
 def _refresh_after_load(module: FuzzyKnowledge, _incompatible_keys) -> None:
     # Frozen memberships keep derived constants; a loaded state must refresh them.
     module._refresh()
@@ -78,7 +106,7 @@ class FuzzyKnowledge(nn.Module):
         self._strict_obs_dim = obs_dim
 
         self.theta = nn.Parameter(torch.tensor(spec.theta_init, dtype=dtype))
-        """[A, R]: the score each rule gives each action."""
+        """[A, R]: the score each rule gives each action, in the file's rule order."""
         self.register_buffer("score_scale", torch.tensor(float(score_scale), dtype=dtype))
         """The temperature of `probs`: softmax(score_scale * scores)."""
 
@@ -93,25 +121,34 @@ class FuzzyKnowledge(nn.Module):
 
     # -- compile-time construction -------------------------------------------
 
+    def _const(self, name: str, value: torch.Tensor) -> None:
+        """Register or replace a derived constant (never part of the state dict)."""
+        if name in self._buffers:
+            self._buffers[name] = value
+        else:
+            self.register_buffer(name, value, persistent=False)
+
     def _build_memberships(self, dtype: torch.dtype) -> None:
         sets = self.spec.sets
-        # Columns of mu are kind-major: all gaussians, then trapezoids, then sigmoids.
+        # Rows of mu are kind-major: all gaussians, then trapezoids, then sigmoids.
         self._groups: list[tuple[str, list[int]]] = []
         for kind in _KINDS:
             members = [i for i, s in enumerate(sets) if _eval_kind(s.kind) == kind]
             if members:
                 self._groups.append((kind, members))
         order = [i for _, members in self._groups for i in members]
-        self._mu_column = {set_i: col for col, set_i in enumerate(order)}
-        self.register_buffer(
+        self._mu_row = {set_i: row for row, set_i in enumerate(order)}
+        self._const(
             "_mu_to_set_order",
-            torch.tensor([self._mu_column[i] for i in range(len(sets))], dtype=torch.long),
-            persistent=False,
+            torch.tensor([self._mu_row[i] for i in range(len(sets))], dtype=torch.long),
         )
+        for kind, members in self._groups:
+            by_input = [sets[i].input_index for i in members]
+            self._const(f"_{kind}_input_idx", torch.tensor(by_input, dtype=torch.long))
 
-        def store(name: str, values, trainable: bool = False) -> None:
+        def store(name: str, values) -> None:
             tensor = torch.tensor(values, dtype=dtype)
-            if trainable and self.learn_memberships:
+            if self.learn_memberships:
                 setattr(self, name, nn.Parameter(tensor))
             else:
                 self.register_buffer(name, tensor)
@@ -119,14 +156,14 @@ class FuzzyKnowledge(nn.Module):
         for kind, members in self._groups:
             params = [sets[i].params for i in members]
             if kind == "gaussian":
-                for _center, s in params:
-                    if not s > 0:
-                        raise ValueError(f"gaussian sigma must be > 0, got {s}")
-                store("gaussian_center", [p[0] for p in params], trainable=True)
-                store("gaussian_sigma_raw", [mf.softplus_inverse(p[1]) for p in params], True)
+                for _center, sigma in params:
+                    if not sigma > 0:
+                        raise ValueError(f"gaussian sigma must be > 0, got {sigma}")
+                store("gaussian_center", [p[0] for p in params])
+                store("gaussian_sigma_raw", [mf.softplus_inverse(p[1]) for p in params])
             elif kind == "sigmoid":
-                store("sigmoid_center", [p[0] for p in params], trainable=True)
-                store("sigmoid_slope", [p[1] for p in params], trainable=True)
+                store("sigmoid_center", [p[0] for p in params])
+                store("sigmoid_slope", [p[1] for p in params])
             else:
                 corners = [
                     (p[0], p[1], p[1], p[2]) if sets[i].kind == "triangle" else p
@@ -136,16 +173,14 @@ class FuzzyKnowledge(nn.Module):
                 if any(w < 0 for ws in widths for w in ws):
                     raise ValueError("triangle/trapezoid breakpoints must be ordered")
                 # A zero width is structural (a shoulder, a triangle's peak): it stays 0.
-                self.register_buffer(
+                self._const(
                     "trapezoid_has_width",
                     torch.tensor([[w > 0 for w in ws] for ws in widths]),
-                    persistent=False,
                 )
-                store("trapezoid_a", [c[0] for c in corners], trainable=True)
+                store("trapezoid_a", [c[0] for c in corners])
                 store(
                     "trapezoid_width_raw",
                     [[mf.softplus_inverse(w) if w > 0 else 0.0 for w in ws] for ws in widths],
-                    trainable=True,
                 )
         self._refresh()
 
@@ -157,104 +192,125 @@ class FuzzyKnowledge(nn.Module):
         inv_fall_S, fall_sh_S = mf.trapezoid_side(width_S3[:, 2], self.trapezoid_has_width[:, 2])
         return a_S, inv_rise_S, rise_sh_S, d_S, inv_fall_S, fall_sh_S, width_S3
 
+    def _membership_consts(self) -> dict[str, tuple[torch.Tensor, ...]]:
+        """Per kind, the [S, 1] constants its membership function takes."""
+        consts: dict[str, tuple[torch.Tensor, ...]] = {}
+        for kind, _ in self._groups:
+            if kind == "gaussian":
+                sigma_S = F.softplus(self.gaussian_sigma_raw)
+                values = (self.gaussian_center, -0.5 / sigma_S.square())
+            elif kind == "sigmoid":
+                values = (self.sigmoid_center, self.sigmoid_slope)
+            else:
+                values = self._effective_trapezoid()[:6]
+            consts[kind] = tuple(v.unsqueeze(1) for v in values)
+        return consts
+
     def _refresh(self) -> None:
         """Recompute the derived membership constants from the stored parameters (only
         used when memberships are frozen; learning recomputes them every forward)."""
         if self.learn_memberships:
             return
         with torch.no_grad():
-            for kind, _ in self._groups:
-                if kind == "gaussian":
-                    sigma = F.softplus(self.gaussian_sigma_raw)
-                    self._set_const("_gaussian_nhiv", -0.5 / sigma.square())
-                elif kind == "trapezoid":
-                    a, inv_r, sh_r, d, inv_f, sh_f, _ = self._effective_trapezoid()
-                    for name, value in (
-                        ("_trap_a", a), ("_trap_inv_rise", inv_r), ("_trap_rise_sh", sh_r),
-                        ("_trap_d", d), ("_trap_inv_fall", inv_f), ("_trap_fall_sh", sh_f),
-                    ):
-                        self._set_const(name, value)
-
-    def _set_const(self, name: str, value: torch.Tensor) -> None:
-        if name in self._buffers:
-            self._buffers[name] = value.detach().clone()
-        else:
-            self.register_buffer(name, value.detach().clone(), persistent=False)
+            for kind, values in self._membership_consts().items():
+                for j, value in enumerate(values):
+                    self._const(f"_{kind}_c{j}", value.detach().clone())
 
     def _build_leaves(self) -> None:
         leaves = self.spec.leaves
         exponents = [leaf.exponent for leaf in leaves]
         self._hedged = any(p != 1.0 for p in exponents)
         self._fractional = any(p < 1.0 for p in exponents)
-        columns = [self._mu_column[leaf.set_index] for leaf in leaves]
-        # Without hedges a leaf *is* a membership column: level 1 reads mu directly.
-        self._leaf_column = columns
-        self.register_buffer("_leaf_idx", torch.tensor(columns, dtype=torch.long), False)
-        self.register_buffer(
-            "_leaf_exponent", torch.tensor(exponents, dtype=torch.float64), False
+        rows = [self._mu_row[leaf.set_index] for leaf in leaves]
+        # Without hedges a leaf *is* a membership row: level 1 reads mu directly.
+        self._leaf_row = rows
+        self._const("_leaf_idx", torch.tensor(rows, dtype=torch.long))
+        self._const(
+            "_leaf_exponent", torch.tensor(exponents, dtype=self.theta.dtype).unsqueeze(1)
         )
 
     def _build_levels(self, dtype: torch.dtype) -> None:
-        levels = self.spec.levels
-        self._level_plan: list[list[tuple[str, str, int, bool]]] = []
-        self._level_mixed: list[bool] = []
-        for depth, level in enumerate(levels):
-            plan = []
-            for op in ("prod", "max"):
-                nodes = [n for n in level.nodes if n.op == op]
-                if not nodes:
-                    continue
-                width = max(len(n.children) for n in nodes)
-                idx, scale, offset = [], [], []
-                for n in nodes:
-                    for slot in range(width):
-                        if slot < len(n.children):
-                            child = n.children[slot]
-                            if depth == 0 and not self._hedged:
-                                child = self._leaf_column[child]
-                            idx.append(child)
-                            scale.append(-1.0 if n.negated[slot] else 1.0)
-                            offset.append(1.0 if n.negated[slot] else 0.0)
-                        else:
-                            # Padding reads any column through x -> 0*x + identity.
-                            idx.append(0)
-                            scale.append(0.0)
-                            offset.append(1.0 if op == "prod" else 0.0)
-                affine = any(s != 1.0 for s in scale)
-                prefix = f"_l{depth}_{op}"
-                self.register_buffer(f"{prefix}_idx", torch.tensor(idx, dtype=torch.long), False)
-                shape = (len(nodes), width)
-                self.register_buffer(
-                    f"{prefix}_scale", torch.tensor(scale, dtype=dtype).view(shape), False
-                )
-                self.register_buffer(
-                    f"{prefix}_offset", torch.tensor(offset, dtype=dtype).view(shape), False
-                )
-                plan.append((prefix, op, width, affine))
-            self._level_plan.append(plan)
-            if depth == len(levels) - 1 and len(plan) == 2:
-                # The top level is in rule order, not grouped: undo the grouping.
-                prod_nodes = [i for i, n in enumerate(level.nodes) if n.op == "prod"]
-                max_nodes = [i for i, n in enumerate(level.nodes) if n.op == "max"]
-                position = {old: new for new, old in enumerate(prod_nodes + max_nodes)}
-                perm = [position[k] for k in range(len(level.nodes))]
-                self.register_buffer("_top_perm", torch.tensor(perm, dtype=torch.long), False)
-                self._level_mixed.append(True)
-            else:
-                self._level_mixed.append(False)
+        spec_levels = self.spec.levels
+        n_sources = len(self.spec.leaves) if self._hedged else len(self.spec.sets)
+        position_below: list[int] | None = None  # spec index -> source row, level below
+        self._levels: list[_Level] = []
+        circuit_rules: list[int] = []
+        for depth, level in enumerate(spec_levels):
+            nodes = level.nodes
 
-        weights = self.spec.rule_weights
-        negated = self.spec.root_negated
-        # firing = offset + scale * top: a weight w scales, a negated root is w(1 - top).
+            def source_row(child: int, depth: int = depth, below=position_below) -> int:
+                if depth == 0:
+                    return child if self._hedged else self._leaf_row[child]
+                assert below is not None
+                return below[child]
+
+            # Rows read negated come after the plain source rows, in this order.
+            negated_rows: list[int] = []
+            negated_at: dict[int, int] = {}
+            for n in nodes:
+                for child, negated in zip(n.children, n.negated, strict=True):
+                    row = source_row(child)
+                    if negated and row not in negated_at:
+                        negated_at[row] = n_sources + len(negated_rows)
+                        negated_rows.append(row)
+            keys = sorted({(n.rule is None, n.op, len(n.children)) for n in nodes})
+            groups: list[_Group] = []
+            interior_position: dict[int, int] = {}
+            for g, key in enumerate(keys):
+                interior, op, arity = key
+                members = [i for i, n in enumerate(nodes)
+                           if (n.rule is None, n.op, len(n.children)) == key]
+                idx: list[int] = []
+                for slot in range(arity):
+                    for i in members:
+                        row = source_row(nodes[i].children[slot])
+                        idx.append(negated_at[row] if nodes[i].negated[slot] else row)
+                for i in members:
+                    if interior:
+                        interior_position[i] = len(interior_position)
+                    else:
+                        circuit_rules.append(nodes[i].rule)  # type: ignore[arg-type]
+                name = f"_l{depth}_g{g}_idx"
+                self._const(name, torch.tensor(idx, dtype=torch.long))
+                groups.append(_Group(op, arity, name, root=not interior))
+            negated_name = None
+            if negated_rows:
+                negated_name = f"_l{depth}_negated"
+                self._const(negated_name, torch.tensor(negated_rows, dtype=torch.long))
+            self._levels.append(_Level(negated_name, tuple(groups)))
+            position_below = [interior_position.get(i, -1) for i in range(len(nodes))]
+            n_sources = len(interior_position)
+
+        self._rule_order_identity = circuit_rules == list(range(len(circuit_rules)))
+        self._const("_circuit_rule", torch.tensor(circuit_rules, dtype=torch.long))
+        inverse = [0] * len(circuit_rules)
+        for pos, k in enumerate(circuit_rules):
+            inverse[k] = pos
+        self._const("_rule_to_circuit", torch.tensor(inverse, dtype=torch.long))
+
+        weights = [self.spec.rule_weights[k] for k in circuit_rules]
+        negated = [self.spec.root_negated[k] for k in circuit_rules]
+        # firing = offset + scale * root: a weight w scales, a negated root is w(1 - root).
         post_scale = [-w if neg else w for w, neg in zip(weights, negated, strict=True)]
         post_offset = [w if neg else 0.0 for w, neg in zip(weights, negated, strict=True)]
         self._post_affine = any(s != 1.0 for s in post_scale) or any(post_offset)
-        self.register_buffer("_post_scale", torch.tensor(post_scale, dtype=dtype), False)
-        self.register_buffer("_post_offset", torch.tensor(post_offset, dtype=dtype), False)
+        self._const("_post_scale", torch.tensor(post_scale, dtype=dtype).unsqueeze(1))
+        self._const("_post_offset", torch.tensor(post_offset, dtype=dtype).unsqueeze(1))
+
+    def bind(self, obs_dim: int) -> None:
+        """Check that observations of `obs_dim` values fit the rules (raises
+        `ObservationError` otherwise) and prepare the tables for them. `forward` does
+        this by itself on the first batch; call it to fail early."""
+        if obs_dim != self._obs_dim:
+            self._bind(obs_dim)
 
     def _bind(self, obs_dim: int) -> None:
         """Resolve what every input reads for observations of `obs_dim` values (negative
         indices and open slices need the length) and build the feature tables."""
+        if self._strict_obs_dim is not None and obs_dim != self._strict_obs_dim:
+            raise ObservationError(
+                f"the observation has {obs_dim} value(s); expected {self._strict_obs_dim}"
+            )
         if obs_dim < self.spec.min_obs_dim:
             raise ObservationError(
                 f"the observation has {obs_dim} value(s), but the rules read up to "
@@ -263,13 +319,9 @@ class FuzzyKnowledge(nn.Module):
             )
         features = self.spec.features
         columns = [f.columns(obs_dim, n) for f, n in zip(features, self.input_names, strict=True)]
-        if self._strict_obs_dim is not None and obs_dim != self._strict_obs_dim:
-            raise ObservationError(
-                f"the observation has {obs_dim} value(s); expected {self._strict_obs_dim}"
-            )
         dtype = self.theta.dtype
         if self._plain_obs:
-            input_column = [c[0] for c in columns]
+            input_row = [c[0] for c in columns]
         else:
             groups: dict[str, list[int]] = {"index": [], "min": [], "max": [], "mean": []}
             for i, f in enumerate(features):
@@ -283,102 +335,105 @@ class FuzzyKnowledge(nn.Module):
                 self._feature_plan.append(kind)
                 if kind == "index":
                     value = torch.tensor([columns[i][0] for i in members], dtype=torch.long)
-                    self._set_const("_feat_index", value)
+                    self._const("_feat_index", value)
                 else:
                     mask = torch.zeros(len(members), obs_dim, dtype=torch.bool)
                     for row, i in enumerate(members):
                         mask[row, columns[i]] = True
-                    self._set_const(f"_feat_{kind}_mask", mask)
+                    self._const(f"_feat_{kind}_mask", mask)
                     if kind == "mean":
                         count = mask.sum(-1).to(dtype)
-                        self._set_const("_feat_mean_inv_count", 1.0 / count)
-            input_column = [0] * len(features)
-            for col, i in enumerate(order):
-                input_column[i] = col
+                        self._const("_feat_mean_inv_count", 1.0 / count)
+            input_row = [0] * len(features)
+            for row, i in enumerate(order):
+                input_row[i] = row
             absolute = [features[i].absolute for i in order]
             self._feature_abs = any(absolute)
-            self._set_const("_feat_abs", torch.tensor(absolute, dtype=torch.bool))
-        self._set_const("_input_column", torch.tensor(input_column, dtype=torch.long))
+            self._const("_feat_abs", torch.tensor(absolute, dtype=torch.bool).unsqueeze(1))
+        self._const("_input_row", torch.tensor(input_row, dtype=torch.long))
         for kind, members in self._groups:
-            cols = [input_column[self.spec.sets[i].input_index] for i in members]
-            self._set_const(f"_{kind}_x_idx", torch.tensor(cols, dtype=torch.long))
+            rows = [input_row[self.spec.sets[i].input_index] for i in members]
+            self._const(f"_{kind}_x_idx", torch.tensor(rows, dtype=torch.long))
         self._obs_dim = obs_dim
 
-    # -- evaluation ------------------------------------------------------------
+    # -- evaluation (all internal values are [rows, B]) ------------------------
 
     def _features(self, obs_BD: torch.Tensor) -> torch.Tensor:
+        """Feature matrix [C, B]."""
         if self._plain_obs:
-            return obs_BD
+            return obs_BD.T
         parts = []
         for kind in self._feature_plan:
             if kind == "index":
-                parts.append(obs_BD.index_select(1, self._feat_index))
+                parts.append(obs_BD.T.index_select(0, self._feat_index))
                 continue
             mask_FD = getattr(self, f"_feat_{kind}_mask")
             wide_BFD = obs_BD.unsqueeze(1)
             if kind == "min":
-                parts.append(wide_BFD.masked_fill(~mask_FD, float("inf")).amin(-1))
+                parts.append(wide_BFD.masked_fill(~mask_FD, float("inf")).amin(-1).T)
             elif kind == "max":
-                parts.append(wide_BFD.masked_fill(~mask_FD, float("-inf")).amax(-1))
+                parts.append(wide_BFD.masked_fill(~mask_FD, float("-inf")).amax(-1).T)
             else:
                 total_BF = torch.where(mask_FD, wide_BFD, 0.0).sum(-1)
-                parts.append(total_BF * self._feat_mean_inv_count)
-        x_BC = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
+                parts.append((total_BF * self._feat_mean_inv_count).T)
+        x_CB = parts[0] if len(parts) == 1 else torch.cat(parts, dim=0)
         if self._feature_abs:
-            x_BC = torch.where(self._feat_abs, x_BC.abs(), x_BC)
-        return x_BC
+            x_CB = torch.where(self._feat_abs, x_CB.abs(), x_CB)
+        return x_CB
 
-    def _memberships(self, x_BC: torch.Tensor) -> torch.Tensor:
-        """Memberships of every set, kind-major column order, [B, S]."""
+    def _memberships(self, x_CB: torch.Tensor, rows: str = "x") -> torch.Tensor:
+        """Memberships of every set [S, B], kind-major row order. `rows` says what
+        `x_CB` holds: `x` the feature matrix, `input` one row per input."""
+        consts = self._membership_consts() if self.learn_memberships else None
         parts = []
         for kind, _ in self._groups:
-            x_BS = x_BC.index_select(1, getattr(self, f"_{kind}_x_idx"))
-            if kind == "gaussian":
-                if self.learn_memberships:
-                    sigma_S = F.softplus(self.gaussian_sigma_raw)
-                    nhiv_S = -0.5 / sigma_S.square()
-                else:
-                    nhiv_S = self._gaussian_nhiv
-                parts.append(mf.gaussian(x_BS, self.gaussian_center, nhiv_S))
-            elif kind == "sigmoid":
-                parts.append(mf.sigmoid(x_BS, self.sigmoid_center, self.sigmoid_slope))
+            x_SB = x_CB.index_select(0, getattr(self, f"_{kind}_{rows}_idx"))
+            if consts is not None:
+                c = consts[kind]
+            elif kind == "trapezoid":
+                c = tuple(getattr(self, f"_trapezoid_c{j}") for j in range(6))
             else:
-                if self.learn_memberships:
-                    consts = self._effective_trapezoid()[:6]
-                else:
-                    consts = (
-                        self._trap_a, self._trap_inv_rise, self._trap_rise_sh,
-                        self._trap_d, self._trap_inv_fall, self._trap_fall_sh,
-                    )
-                parts.append(mf.trapezoid(x_BS, *consts))
-        return parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
+                c = (getattr(self, f"_{kind}_c0"), getattr(self, f"_{kind}_c1"))
+            if kind == "gaussian":
+                parts.append(mf.gaussian(x_SB, *c))
+            elif kind == "sigmoid":
+                parts.append(mf.sigmoid(x_SB, *c))
+            else:
+                parts.append(mf.trapezoid(x_SB, *c))
+        return parts[0] if len(parts) == 1 else torch.cat(parts, dim=0)
 
-    def _leaves(self, mu_BS: torch.Tensor) -> torch.Tensor:
+    def _leaves(self, mu_SB: torch.Tensor) -> torch.Tensor:
         if not self._hedged:
-            return mu_BS
-        leaf_BL = mu_BS.index_select(1, self._leaf_idx)
-        exponent_L = self._leaf_exponent.to(leaf_BL.dtype)
+            return mu_SB
+        leaf_LB = mu_SB.index_select(0, self._leaf_idx)
+        exponent_L1 = self._leaf_exponent
         if self._fractional:
-            floored_BL = leaf_BL.clamp_min(_TINY).pow(exponent_L)
-            return torch.where(leaf_BL > 0, floored_BL, torch.zeros_like(leaf_BL))
-        return leaf_BL.pow(exponent_L)
+            floored_LB = leaf_LB.clamp_min(_TINY).pow(exponent_L1)
+            return torch.where(leaf_LB > 0, floored_LB, torch.zeros_like(leaf_LB))
+        return leaf_LB.pow(exponent_L1)
 
-    def _circuit(self, value_BN: torch.Tensor) -> torch.Tensor:
-        batch = value_BN.shape[0]
-        for depth, plan in enumerate(self._level_plan):
-            outs = []
-            for prefix, op, width, affine in plan:
-                slots_BNK = value_BN.index_select(1, getattr(self, f"{prefix}_idx"))
-                slots_BNK = slots_BNK.view(batch, -1, width)
-                if affine:
-                    offset_NK = getattr(self, f"{prefix}_offset")
-                    scale_NK = getattr(self, f"{prefix}_scale")
-                    slots_BNK = torch.addcmul(offset_NK, slots_BNK, scale_NK)
-                outs.append(slots_BNK.prod(-1) if op == "prod" else slots_BNK.amax(-1))
-            value_BN = outs[0] if len(outs) == 1 else torch.cat(outs, dim=1)
-            if self._level_mixed[depth]:
-                value_BN = value_BN.index_select(1, self._top_perm)
-        return value_BN
+    def _circuit(self, value_NB: torch.Tensor) -> torch.Tensor:
+        """Firing strengths [R, B] in circuit order (weights and root NOT included)."""
+        batch = value_NB.shape[1]
+        roots = []
+        for level in self._levels:
+            source = value_NB
+            if level.negated_rows is not None:
+                negated = 1.0 - value_NB.index_select(0, getattr(self, level.negated_rows))
+                source = torch.cat((value_NB, negated))
+            interior = []
+            for group in level.groups:
+                slots = source.index_select(0, getattr(self, group.idx))
+                if group.arity > 1:
+                    slots_KNB = slots.view(group.arity, -1, batch)
+                    slots = slots_KNB.prod(0) if group.op == "prod" else slots_KNB.amax(0)
+                (roots if group.root else interior).append(slots)
+            if interior:
+                value_NB = interior[0] if len(interior) == 1 else torch.cat(interior)
+        firing_RB = roots[0] if len(roots) == 1 else torch.cat(roots)
+        if self._post_affine:
+            firing_RB = torch.addcmul(self._post_offset, firing_RB, self._post_scale)
+        return firing_RB
 
     def _prepare(self, obs_BD: torch.Tensor) -> tuple[torch.Tensor, bool]:
         single = obs_BD.dim() == 1
@@ -394,44 +449,64 @@ class FuzzyKnowledge(nn.Module):
             obs_BD = obs_BD.to(self.theta.dtype)
         return obs_BD, single
 
-    def firing(self, obs_BD: torch.Tensor) -> torch.Tensor:
-        """Firing strengths `f` [B, R], rule weights included."""
-        obs_BD, single = self._prepare(obs_BD)
-        firing_BR = self._firing(obs_BD)
-        return firing_BR[0] if single else firing_BR
-
     def _firing(self, obs_BD: torch.Tensor) -> torch.Tensor:
-        top_BR = self._circuit(self._leaves(self._memberships(self._features(obs_BD))))
-        if self._post_affine:
-            top_BR = torch.addcmul(self._post_offset, top_BR, self._post_scale)
-        return top_BR
+        return self._circuit(self._leaves(self._memberships(self._features(obs_BD))))
 
-    def zeta(self, obs_BD: torch.Tensor) -> torch.Tensor:
-        """Normalised firing strengths `zeta` [B, R]."""
-        obs_BD, single = self._prepare(obs_BD)
-        zeta_BR = self._zeta(self._firing(obs_BD))
-        return zeta_BR[0] if single else zeta_BR
+    def _zeta(self, firing_RB: torch.Tensor) -> torch.Tensor:
+        return firing_RB / (firing_RB.sum(0, keepdim=True) + self.eps)
 
-    def _zeta(self, firing_BR: torch.Tensor) -> torch.Tensor:
-        return firing_BR / (firing_BR.sum(-1, keepdim=True) + self.eps)
+    def _scores(self, weights_RB: torch.Tensor) -> torch.Tensor:
+        theta_AR = self.theta
+        if not self._rule_order_identity:
+            theta_AR = theta_AR.index_select(1, self._circuit_rule)
+        return F.linear(weights_RB.T, theta_AR)
+
+    def _normalised_scores(self, firing_RB: torch.Tensor) -> torch.Tensor:
+        """`zeta @ theta.T`, normalising after the product: dividing the [B, A] scores
+        by `sum f + eps` costs far less than dividing the [R, B] firings."""
+        total_B1 = firing_RB.sum(0).unsqueeze(1) + self.eps
+        return self._scores(firing_RB) / total_B1
 
     def forward(self, obs_BD: torch.Tensor) -> torch.Tensor:
         """Scores [B, A] (or [A] for one observation [D])."""
         obs_BD, single = self._prepare(obs_BD)
-        scores_BA = F.linear(self._zeta(self._firing(obs_BD)), self.theta)
+        scores_BA = self._normalised_scores(self._firing(obs_BD))
         return scores_BA[0] if single else scores_BA
+
+    def _rule_order(self, values_RB: torch.Tensor, single: bool) -> torch.Tensor:
+        if not self._rule_order_identity:
+            values_RB = values_RB.index_select(0, self._rule_to_circuit)
+        return values_RB[:, 0] if single else values_RB.T
+
+    def firing(self, obs_BD: torch.Tensor) -> torch.Tensor:
+        """Firing strengths `f` [B, R] (rule weights included), in rule order."""
+        obs_BD, single = self._prepare(obs_BD)
+        return self._rule_order(self._firing(obs_BD), single)
+
+    def zeta(self, obs_BD: torch.Tensor) -> torch.Tensor:
+        """Normalised firing strengths `zeta` [B, R], in rule order."""
+        obs_BD, single = self._prepare(obs_BD)
+        return self._rule_order(self._zeta(self._firing(obs_BD)), single)
 
     def memberships(self, obs_BD: torch.Tensor) -> torch.Tensor:
         """Membership of every (input, set) [B, S], in `set_names` order."""
         obs_BD, single = self._prepare(obs_BD)
-        mu_BS = self._memberships(self._features(obs_BD)).index_select(1, self._mu_to_set_order)
-        return mu_BS[0] if single else mu_BS
+        mu_SB = self._memberships(self._features(obs_BD)).index_select(0, self._mu_to_set_order)
+        return mu_SB[:, 0] if single else mu_SB.T
 
     def features(self, obs_BD: torch.Tensor) -> torch.Tensor:
         """The value of every input [B, I], in `input_names` order."""
         obs_BD, single = self._prepare(obs_BD)
-        x_BI = self._features(obs_BD).index_select(1, self._input_column)
-        return x_BI[0] if single else x_BI
+        x_IB = self._features(obs_BD).index_select(0, self._input_row)
+        return x_IB[:, 0] if single else x_IB.T
+
+    def scores_from_inputs(self, x_BI: torch.Tensor) -> torch.Tensor:
+        """Scores [B, A] for given input values [B, I] (`input_names` order), skipping
+        the observation features: what the rules say at any point of the inputs' space
+        (`kfdqn plot --surface`), even where no observation lands."""
+        x_IB = x_BI.to(self.theta.dtype).T
+        firing_RB = self._circuit(self._leaves(self._memberships(x_IB, rows="input")))
+        return self._normalised_scores(firing_RB)
 
     def probs(self, obs_BD: torch.Tensor) -> torch.Tensor:
         """`softmax(score_scale * scores)` over actions."""

@@ -9,11 +9,12 @@ possible, once, at compile time:
 * every distinct `(set, hedge exponent)` pair a rule reads becomes one *leaf*;
 * each antecedent tree is lowered to a layered circuit. A node at level `l` reads only
   level `l - 1` (deeper children are passed up through identity nodes), so evaluating
-  the circuit is one gather + product (or max) per level, whatever the rules look like.
+  the circuit is a few gathers + products (or maxes) per level, whatever the rules
+  look like. A rule's root may sit at any level; plain AND rules all sit at level 1.
   Negation never needs a node of its own: it rides on the edge into the parent as the
   affine map `x -> 1 - x`, and the probabilistic-sum OR is lowered by De Morgan to
   `1 - prod(1 - x_i)`, i.e. an AND with every edge negated and a negated output edge.
-  Rule weights and a negated root become an affine map on the top level's output.
+  Rule weights and a negated root become an affine map on the roots' outputs.
 
 The lowering is pure Python over small lists; the tables it produces are turned into
 tensors by `FuzzyKnowledge`.
@@ -150,6 +151,8 @@ class NodeSpec:
     op: Literal["prod", "max"]
     children: list[int] = field(default_factory=list)
     negated: list[bool] = field(default_factory=list)
+    rule: int | None = None
+    """The rule whose antecedent this node is (its root), if any."""
 
 
 @dataclass
@@ -257,7 +260,7 @@ class _Lowerer:
         self.leaves: list[LeafSpec] = []
         self.leaf_ids: dict[tuple[int, float], int] = {}
         self.levels: list[LevelSpec] = []
-        self.lift_cache: dict[tuple[int, int, bool, int], _Edge] = {}
+        self.lift_cache: dict[tuple[int, int, bool], _Edge] = {}
 
     def leaf(self, is_: ast.Is) -> _Edge:
         key = (is_.input.text, is_.set.text)
@@ -285,21 +288,17 @@ class _Lowerer:
         )
         return _Edge(level, len(nodes) - 1)
 
-    def lift(self, edge: _Edge, level: int, fresh: bool = False) -> _Edge:
-        """Pass `edge` up to `level` through identity nodes (shared unless `fresh`)."""
+    def lift(self, edge: _Edge, level: int) -> _Edge:
+        """Pass `edge` up to `level` through (shared) identity nodes."""
         while edge.level < level:
-            key = (edge.level, edge.index, edge.negated, edge.level + 1)
-            if not fresh and key in self.lift_cache:
-                edge = self.lift_cache[key]
-                continue
-            while len(self.levels) <= edge.level:
-                self.levels.append(LevelSpec())
-            nodes = self.levels[edge.level].nodes
-            nodes.append(NodeSpec("prod", [edge.index], [edge.negated]))
-            lifted = _Edge(edge.level + 1, len(nodes) - 1)
-            if not fresh:
-                self.lift_cache[key] = lifted
-            edge = lifted
+            key = (edge.level, edge.index, edge.negated)
+            if key not in self.lift_cache:
+                while len(self.levels) <= edge.level:
+                    self.levels.append(LevelSpec())
+                nodes = self.levels[edge.level].nodes
+                nodes.append(NodeSpec("prod", [edge.index], [edge.negated]))
+                self.lift_cache[key] = _Edge(edge.level + 1, len(nodes) - 1)
+            edge = self.lift_cache[key]
         return edge
 
     def lower(self, ante: ast.Antecedent, negate: bool = False) -> _Edge:
@@ -337,34 +336,22 @@ def _flatten(node: ast.And | ast.Or, kind: type) -> list[ast.Antecedent]:
     return out
 
 
-def _finish_levels(lowerer: _Lowerer, roots: list[_Edge]) -> tuple[list[LevelSpec], list[bool]]:
-    """Lift every root to the top level, put the top level in rule order, and order
-    each lower level `prod` nodes first, then `max` nodes (so each level's output is
-    one concatenation of its two groups)."""
-    top = max([1] + [r.level for r in roots])
-    top_nodes: list[NodeSpec] = []
+def _finish_levels(lowerer: _Lowerer, roots: list[_Edge]) -> list[bool]:
+    """Mark each rule's root node (`NodeSpec.rule`); a rule whose antecedent is one
+    condition gets an identity node of its own at level 1, so every root is a node.
+    Returns, per rule, whether its root's output is negated."""
     root_negated: list[bool] = []
-    for root in roots:
-        if root.level == top:
-            top_nodes.append(lowerer.levels[top - 1].nodes[root.index])
-            root_negated.append(root.negated)
-        else:
-            # Carry the root up to just below the top, then give it its own top node
-            # (never shared, so the top level holds exactly one node per rule).
-            below = lowerer.lift(root, top - 1)
-            top_nodes.append(NodeSpec("prod", [below.index], [below.negated]))
+    for k, root in enumerate(roots):
+        if root.level == 0:
+            while not lowerer.levels:
+                lowerer.levels.append(LevelSpec())
+            nodes = lowerer.levels[0].nodes
+            nodes.append(NodeSpec("prod", [root.index], [root.negated], rule=k))
             root_negated.append(False)
-    levels = lowerer.levels[: top - 1] + [LevelSpec(top_nodes)]
-
-    for depth in range(len(levels) - 1):
-        nodes = levels[depth].nodes
-        order = [i for i, n in enumerate(nodes) if n.op == "prod"]
-        order += [i for i, n in enumerate(nodes) if n.op == "max"]
-        new_pos = {old: new for new, old in enumerate(order)}
-        levels[depth].nodes = [nodes[i] for i in order]
-        for parent in levels[depth + 1].nodes:
-            parent.children = [new_pos[c] for c in parent.children]
-    return levels, root_negated
+        else:
+            lowerer.levels[root.level - 1].nodes[root.index].rule = k
+            root_negated.append(root.negated)
+    return root_negated
 
 
 def _theta_init(
@@ -455,7 +442,7 @@ def lower_knowledge(tree: ast.KnowledgeFile, n_actions: int | None = None) -> Fu
         raise KnowledgeCompileError("the rule file has no rule")
     lowerer = _Lowerer(set_index, _or_mode(tree))
     roots = [lowerer.lower(rule.antecedent) for rule in rules]
-    levels, root_negated = _finish_levels(lowerer, roots)
+    root_negated = _finish_levels(lowerer, roots)
 
     header = tree.header
     return FuzzySpec(
@@ -465,7 +452,7 @@ def lower_knowledge(tree: ast.KnowledgeFile, n_actions: int | None = None) -> Fu
         features=features,
         sets=sets,
         leaves=lowerer.leaves,
-        levels=levels,
+        levels=lowerer.levels,
         root_negated=root_negated,
         rule_weights=[1.0 if r.weight is None else r.weight.value for r in rules],
         rule_labels=[ast.rule_label(r, k) for k, r in enumerate(rules)],
