@@ -232,6 +232,10 @@ def train(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: b
                 "rules_source": rules_source,
             })
             last_checkpoint["episode"] = next_episode
+            if config.algo == "kfdqn":
+                # Export hook (kfdqn.export): learned.kfr follows every checkpoint, so a
+                # run stopped at any point leaves the rules as of its last checkpoint.
+                write_learned_rules(out_dir, agent, tree, rules_bytes.decode("utf-8"))
 
         label = f"{config.algo} {config.env_id} seed {config.seed}"
         with open(metrics_path, "a", encoding="utf-8") as metrics_file, TrainingProgress(
@@ -255,7 +259,8 @@ def train(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: b
 
     learned = None
     if config.algo == "kfdqn":
-        learned = write_learned_rules(out_dir, agent, tree, rules_bytes.decode("utf-8-sig"))
+        # "utf-8", not "utf-8-sig": the exporter keeps a BOM as `kfdqn export` does.
+        learned = write_learned_rules(out_dir, agent, tree, rules_bytes.decode("utf-8"))
     summary = _summary(config, out_dir, _read_records(metrics_path), learned, rules_source)
     atomic_write_text(out_dir / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
     return summary
