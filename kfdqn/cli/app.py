@@ -25,8 +25,9 @@ app = typer.Typer(
 )
 
 # Every command module; each defines register(app).
-COMMAND_MODULES: tuple[str, ...] = ("envs_cmd", "bench_cmd", "train_cmd", "eval_cmd",
-                                    "play_cmd", "explain_cmd", "plot_cmd", "export_cmd", "diff_cmd")
+COMMAND_MODULES: tuple[str, ...] = ("lint_cmd", "fmt_cmd", "envs_cmd", "bench_cmd", "train_cmd",
+                                    "eval_cmd", "play_cmd", "explain_cmd", "plot_cmd", "export_cmd",
+                                    "diff_cmd")
 
 for _module in COMMAND_MODULES:
     importlib.import_module(f"kfdqn.cli.{_module}").register(app)
@@ -42,13 +43,28 @@ def _print_error(error: KfdqnError) -> None:
         sys.stderr.write(f"  hint: {error.hint}\n")
 
 
+# Typer 0.2x vendors its own click (typer._click); catch its exceptions and click's.
+_CLICK_ERRORS: tuple[type[Exception], ...] = (click.ClickException,)
+_ABORTS: tuple[type[BaseException], ...] = (click.exceptions.Abort, typer.Abort)
+try:
+    from typer._click import exceptions as _typer_click
+
+    _CLICK_ERRORS += (_typer_click.ClickException,)
+except ImportError:  # older typer: it uses click itself
+    pass
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script. Known errors become a message and an exit
     code; unknown ones keep their traceback (they are bugs). KFDQN_DEBUG=1 shows the
     traceback of known errors too."""
     command = typer.main.get_command(app)
     try:
-        command.main(args=argv, prog_name="kfdqn", standalone_mode=False)
+        # With standalone_mode=False, `raise typer.Exit(code)` comes back as the return
+        # value; usage errors are raised as (typer's vendored) click exceptions.
+        code = command.main(args=argv, prog_name="kfdqn", standalone_mode=False)
+        if isinstance(code, int):
+            return code
     except KfdqnError as error:
         if os.environ.get("KFDQN_DEBUG"):
             raise
@@ -56,10 +72,10 @@ def main(argv: list[str] | None = None) -> int:
         return error.exit_code
     except click.exceptions.Exit as done:
         return done.exit_code
-    except click.exceptions.Abort:
+    except _ABORTS:
         sys.stderr.write("aborted\n")
         return 130
-    except click.ClickException as error:
+    except _CLICK_ERRORS as error:
         error.show()
         return error.exit_code
     except KeyboardInterrupt:

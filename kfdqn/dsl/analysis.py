@@ -542,7 +542,7 @@ class _Checker:
                 top = max(column)
                 best = (a.name.text for a, v in zip(order, column, strict=True) if v == top)
                 favoured.update(best)
-            key = _condition_key(rule.antecedent)
+            key = condition_key(rule.antecedent)
             if key in seen:
                 j, other = seen[key]
                 first = rules[j]
@@ -593,14 +593,14 @@ def _atoms(a: Antecedent) -> list[Is]:
     return out
 
 
-def _condition_key(a: Antecedent) -> object:
+def condition_key(a: Antecedent) -> object:
     """Equal for conditions that mean the same up to the order of AND / OR operands."""
     if isinstance(a, Is):
         return ("is", a.input.text, a.set.text, a.hedges, a.negated)
     if isinstance(a, Not):
-        return ("not", _condition_key(a.operand))
+        return ("not", condition_key(a.operand))
     kind = "and" if isinstance(a, And) else "or"
-    return (kind, frozenset(_condition_key(o) for o in a.operands))
+    return (kind, frozenset(condition_key(o) for o in a.operands))
 
 
 def check(tree: KnowledgeFile, filename: str = "<string>") -> list[Diagnostic]:

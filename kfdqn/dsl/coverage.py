@@ -14,9 +14,11 @@ sample of the box), and both use numpy only (no torch).
 
 from __future__ import annotations
 
+import math
+import random
 from typing import Any
 
-from kfdqn.dsl.analysis import bind_params
+from kfdqn.dsl.analysis import bind_params, condition_key
 from kfdqn.dsl.ast import And, Antecedent, Input, Is, KnowledgeFile, MembershipFn, Not
 from kfdqn.dsl.diagnostics import Diagnostic
 
@@ -53,6 +55,31 @@ def _down(np: Any, x: Any, c: float, d: float) -> Any:
     return np.clip((d - x) / (d - c), 0.0, 1.0)
 
 
+def membership_scalar(mf: MembershipFn, x: float) -> float:
+    """μ(x) for one float; the same shapes as `membership`, without numpy."""
+    p = bind_params(mf)
+    assert p is not None, "membership_scalar() needs a checked set"
+    if mf.kind == "gaussian":
+        z = (x - p["center"]) / p["sigma"]
+        return math.exp(-0.5 * z * z)
+    if mf.kind == "sigmoid":
+        z = min(60.0, max(-60.0, -p["slope"] * (x - p["center"])))
+        return 1.0 / (1.0 + math.exp(z))
+    if mf.kind == "triangle":
+        a, b, c, d = p["a"], p["b"], p["b"], p["c"]
+    else:
+        a, b, c, d = p["a"], p["b"], p["c"], p["d"]
+    up = 1.0 if a == b else min(1.0, max(0.0, (x - a) / (b - a)))
+    down = 1.0 if c == d else min(1.0, max(0.0, (d - x) / (d - c)))
+    return min(up, down)
+
+
+def _hedged_scalar(mu: float, atom: Is) -> float:
+    for hedge in reversed(atom.hedges):
+        mu = mu * mu if hedge == "very" else math.sqrt(mu)
+    return 1.0 - mu if atom.negated else mu
+
+
 def _hedged(np: Any, mu: Any, atom: Is) -> Any:
     for hedge in reversed(atom.hedges):  # innermost-last: `very somewhat x` = very(somewhat(x))
         mu = mu * mu if hedge == "very" else np.sqrt(mu)
@@ -64,109 +91,70 @@ def check_coverage(tree: KnowledgeFile, filename: str) -> list[Diagnostic]:
     rules = tree.rules
     if not inputs or not rules:
         return []
-    import numpy as np
-
     out: list[Diagnostic] = []
     for inp in inputs:
         if not inp.sets:
             continue
-        xs = np.linspace(inp.lo.value, inp.hi.value, GRID)
-        top = np.max(np.stack([membership(np, s.mf, xs) for s in inp.sets]), axis=0)
-        if float(top.min()) < COVER_THRESHOLD:
-            low = xs[top < COVER_THRESHOLD]
+        lo, hi = inp.lo.value, inp.hi.value
+        xs = [lo + (hi - lo) * i / (GRID - 1) for i in range(GRID)]
+        top = [max(membership_scalar(s.mf, x) for s in inp.sets) for x in xs]
+        lowest = min(top)
+        if lowest < COVER_THRESHOLD:
+            low = [x for x, t in zip(xs, top, strict=True) if t < COVER_THRESHOLD]
             out.append(
                 Diagnostic.make(
                     "KFR206",
                     f"no set of input '{inp.name.text}' reaches {COVER_THRESHOLD:g} between "
-                    f"{low.min():.4g} and {low.max():.4g} (lowest {top.min():.3g} at "
-                    f"{xs[int(top.argmin())]:.4g})",
+                    f"{min(low):.4g} and {max(low):.4g} (lowest {lowest:.3g} at "
+                    f"{xs[top.index(lowest)]:.4g})",
                     inp.name.span,
                     filename,
                     "widen the neighbouring sets or add one there",
                 )
             )
-    out += _dead_regions(np, tree, filename)
+    out += _dead_regions(tree, filename)
     return out
 
 
-def _dead_regions(np: Any, tree: KnowledgeFile, filename: str) -> list[Diagnostic]:
-    inputs = {i.name.text: i for i in tree.inputs}
+PYTHON_BUDGET = 60_000
+"""Up to this many (sample × condition) evaluations the dead-region check runs in plain
+Python; above it, numpy (whose import alone costs more than a small file's check)."""
+
+
+def sample_points(used: list[Input]) -> list[list[float]]:
+    """The fixed-seed sample of the input box, one row per sample."""
+    rng = random.Random(SEED)
+    bounds = [(i.lo.value, i.hi.value) for i in used]
+    return [[lo + (hi - lo) * rng.random() for lo, hi in bounds] for _ in range(SAMPLES)]
+
+
+def _dead_regions(tree: KnowledgeFile, filename: str) -> list[Diagnostic]:
     named: set[str] = set()
     for r in tree.rules:
         named |= _inputs_of(r.antecedent)
     used = [i for i in tree.inputs if i.name.text in named]
     if not used:
         return []
-    rng = np.random.default_rng(SEED)
-    lo = np.array([i.lo.value for i in used])
-    hi = np.array([i.hi.value for i in used])
-    points_SI = lo + (hi - lo) * rng.random((SAMPLES, len(used)))
-    column = {i.name.text: k for k, i in enumerate(used)}
     or_max = any(
         o.name.text.lower() == "or" and o.value.text.lower() == "max" for o in tree.options
     )
-
-    # Memberships of every (input, set) at every sample, computed once.
-    mu: dict[tuple[str, str], Any] = {}
-    for name, k in column.items():
-        for s in inputs[name].sets:
-            mu[(name, s.name.text)] = membership(np, s.mf, points_SI[:, k])
-
-    # Plain conjunctions (the common case) in log space: one matrix product for all.
-    atom_col: dict[tuple, int] = {}
-    atom_logs: list[Any] = []
-    plain_cols: list[list[int]] = []
-    plain_scale: list[float] = []
-    other: list[tuple[Antecedent, float]] = []
-    seen_plain: set[tuple] = set()
+    # Rules that say the same thing fire the same: evaluate each condition once.
+    conditions: dict[object, tuple[Antecedent, float]] = {}
     for rule in tree.rules:
         weight = rule.weight.value if rule.weight is not None else 1.0
-        atoms = _plain_atoms(rule.antecedent)
-        if atoms is None:
-            other.append((rule.antecedent, weight))
-            continue
-        key = (
-            tuple(sorted((a.input.text, a.set.text, a.hedges, a.negated) for a in atoms)),
-            weight,
-        )
-        if key in seen_plain:
-            continue
-        seen_plain.add(key)
-        cols = []
-        for a in atoms:
-            akey = (a.input.text, a.set.text, a.hedges, a.negated)
-            if akey not in atom_col:
-                atom_col[akey] = len(atom_logs)
-                atom_logs.append(
-                    np.log(np.maximum(_hedged(np, mu[(a.input.text, a.set.text)], a), 1e-300))
-                )
-            cols.append(atom_col[akey])
-        plain_cols.append(cols)
-        plain_scale.append(weight)
-
-    best_S = np.zeros(SAMPLES)
-    if plain_cols:
-        logs_SC = np.stack(atom_logs, axis=1)
-        weights_CR = np.zeros((len(atom_logs), len(plain_cols)))
-        n_R = np.zeros(len(plain_cols))
-        for r, cols in enumerate(plain_cols):
-            for c in cols:
-                weights_CR[c, r] += 1.0
-            n_R[r] = len(cols)
-        log_w_R = np.log(np.maximum(np.array(plain_scale), 1e-300))
-        strength_SR = (logs_SC @ weights_CR + log_w_R) / n_R
-        best_S = np.exp(strength_SR.max(axis=1))
-    for antecedent, weight in other:
-        firing = _evaluate(np, antecedent, mu, or_max) * weight
-        n = len(_atom_list(antecedent))
-        best_S = np.maximum(best_S, np.maximum(firing, 0.0) ** (1.0 / n))
-
-    weak = best_S < FIRE_THRESHOLD
-    if not weak.any():
+        conditions.setdefault((condition_key(rule.antecedent), weight), (rule.antecedent, weight))
+    points = sample_points(used)
+    work = SAMPLES * sum(len(_atom_list(a)) for a, _ in conditions.values())
+    if work <= PYTHON_BUDGET:
+        best = _best_python(tree, used, points, list(conditions.values()), or_max)
+    else:
+        best = _best_numpy(tree, used, points, list(conditions.values()), or_max)
+    weak = [b < FIRE_THRESHOLD for b in best]
+    if not any(weak):
         return []
-    worst = int(best_S.argmin())
-    where = ", ".join(f"{i.name.text}={points_SI[worst, k]:.4g}" for k, i in enumerate(used))
-    share = float(weak.mean())
+    worst = min(range(SAMPLES), key=best.__getitem__)
+    where = ", ".join(f"{i.name.text}={points[worst][k]:.4g}" for k, i in enumerate(used))
+    share = sum(weak) / SAMPLES
     return [
         Diagnostic.make(
             "KFR207",
@@ -177,6 +165,99 @@ def _dead_regions(np: Any, tree: KnowledgeFile, filename: str) -> list[Diagnosti
             "add a rule for that region, or widen the sets it lies between",
         )
     ]
+
+
+def _best_python(
+    tree: KnowledgeFile,
+    used: list[Input],
+    points: list[list[float]],
+    conditions: list[tuple[Antecedent, float]],
+    or_max: bool,
+) -> list[float]:
+    """Per sample, the strongest per-condition firing over all rules (plain Python)."""
+    mu: dict[tuple[str, str], list[float]] = {}
+    for k, inp in enumerate(used):
+        for s in inp.sets:
+            mu[(inp.name.text, s.name.text)] = [membership_scalar(s.mf, p[k]) for p in points]
+    best = [0.0] * SAMPLES
+    for antecedent, weight in conditions:
+        firing = _evaluate_python(antecedent, mu, or_max)
+        root = 1.0 / len(_atom_list(antecedent))
+        best = [
+            max(b, (weight * f) ** root if f > 0.0 else 0.0)
+            for b, f in zip(best, firing, strict=True)
+        ]
+    return best
+
+
+def _evaluate_python(a: Antecedent, mu: dict, or_max: bool) -> list[float]:
+    if isinstance(a, Is):
+        return [_hedged_scalar(m, a) for m in mu[(a.input.text, a.set.text)]]
+    if isinstance(a, Not):
+        return [1.0 - v for v in _evaluate_python(a.operand, mu, or_max)]
+    values = [_evaluate_python(o, mu, or_max) for o in a.operands]
+    result = values[0]
+    for v in values[1:]:
+        if isinstance(a, And):
+            result = [x * y for x, y in zip(result, v, strict=True)]
+        elif or_max:
+            result = [max(x, y) for x, y in zip(result, v, strict=True)]
+        else:
+            result = [x + y - x * y for x, y in zip(result, v, strict=True)]
+    return result
+
+
+def _best_numpy(
+    tree: KnowledgeFile,
+    used: list[Input],
+    points: list[list[float]],
+    conditions: list[tuple[Antecedent, float]],
+    or_max: bool,
+) -> list[float]:
+    """The same as `_best_python`, vectorised; plain conjunctions (the common case) go
+    through one matrix product in log space."""
+    import numpy as np
+
+    points_SI = np.array(points, dtype=np.float64)
+    mu: dict[tuple[str, str], Any] = {}
+    for k, inp in enumerate(used):
+        for s in inp.sets:
+            mu[(inp.name.text, s.name.text)] = membership(np, s.mf, points_SI[:, k])
+    atom_col: dict[tuple, int] = {}
+    atom_logs: list[Any] = []
+    plain_cols: list[list[int]] = []
+    plain_weight: list[float] = []
+    best_S = np.zeros(SAMPLES)
+    for antecedent, weight in conditions:
+        atoms = _plain_atoms(antecedent)
+        if atoms is None:
+            firing = np.maximum(_evaluate(np, antecedent, mu, or_max) * weight, 0.0)
+            best_S = np.maximum(best_S, firing ** (1.0 / len(_atom_list(antecedent))))
+            continue
+        cols = []
+        for a in atoms:
+            akey = (a.input.text, a.set.text, a.hedges, a.negated)
+            if akey not in atom_col:
+                atom_col[akey] = len(atom_logs)
+                hedged = _hedged(np, mu[(a.input.text, a.set.text)], a)
+                atom_logs.append(np.log(np.maximum(hedged, 1e-300)))
+            cols.append(atom_col[akey])
+        plain_cols.append(cols)
+        plain_weight.append(weight)
+    if plain_cols:
+        logs_SC = np.stack(atom_logs, axis=1)
+        counts_CR = np.zeros((len(atom_logs), len(plain_cols)))
+        n_R = np.zeros(len(plain_cols))
+        for r, cols in enumerate(plain_cols):
+            for c in cols:
+                counts_CR[c, r] += 1.0
+            n_R[r] = len(cols)
+        log_w_R = np.log(np.maximum(np.array(plain_weight), 1e-300))
+        strength_SR = (logs_SC @ counts_CR + log_w_R) / n_R
+        # A weight of 0 never fires (log(1e-300) / n is not quite -inf).
+        strength_SR[:, np.array(plain_weight) <= 0.0] = -np.inf
+        best_S = np.maximum(best_S, np.exp(strength_SR.max(axis=1)))
+    return [float(v) for v in best_S]
 
 
 def _plain_atoms(a: Antecedent) -> list[Is] | None:

@@ -12,6 +12,7 @@ returns the tree (or None) and the diagnostics.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import gc
 import re
@@ -19,6 +20,7 @@ import threading
 from collections.abc import Sequence
 from typing import Any
 
+from kfdqn.dsl import fastpath
 from kfdqn.dsl.ast import (
     Abs,
     Action,
@@ -58,61 +60,104 @@ _NUMBER_RE = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]
 _INT_RE = re.compile(r"[+-]?[0-9]+\Z")
 
 
+_object_new = object.__new__
+
+
 def _tok_span(tok: Any) -> Span:
-    return Span(tok.line, tok.column, tok.end_line, tok.end_column, tok.start_pos, tok.end_pos)
+    return _span(tok.line, tok.column, tok.end_line, tok.end_column, tok.start_pos, tok.end_pos)
 
 
 def _join(first: Span, last: Span) -> Span:
-    return Span(first.line, first.column, last.end_line, last.end_column, first.start, last.end)
+    return _span(first.line, first.column, last.end_line, last.end_column, first.start, last.end)
 
 
 def _span_of(x: Any) -> Span:
     return x.span if hasattr(x, "span") else _tok_span(x)
 
 
-# The fast-path tokens (see grammar/kfr.lark) split into their parts. These patterns
-# match exactly what the grammar's CONDITION / CONSEQUENTS / RULE_HEAD terminals
-# match, with groups for the parts.
-_W = r"(?!(?:not|very|somewhat|and|or|then|with|is|if|rule|default)\b)([A-Za-z_][A-Za-z0-9_]*)"
-_CONDITION_RE = re.compile(_W + r"\s+is\s+(not\s+)?((?:(?:very|somewhat)\s+)*)" + _W, re.IGNORECASE)
-_CONSEQUENT_RE = re.compile(
-    _W
-    + r"\s+is\s+"
-    + _W
-    + r"(?:\s*@\s*([+-]?(?:[0-9]|\.[0-9])[0-9a-z_.]*(?:(?<=e)[+-][0-9a-z_.]*)?))?",
-    re.IGNORECASE,
+_CONDITION_RE = fastpath.CONDITION_RE
+_CONSEQUENT_RE = fastpath.CONSEQUENT_RE
+_RULE_HEAD_RE = fastpath.RULE_HEAD_RE
+_PLAIN_RULE_RE = fastpath.PLAIN_RULE_RE
+
+
+class _Locator:
+    """Spans of parts of one token, by offsets into its text."""
+
+    __slots__ = ("line", "column", "pos", "newlines")
+
+    def __init__(self, tok: Any) -> None:
+        self.line, self.column, self.pos = tok.line, tok.column, tok.start_pos
+        self.newlines: list[int] | None = None
+        if tok.line != tok.end_line:
+            text = str(tok)
+            self.newlines = [i for i, ch in enumerate(text) if ch == "\n"]
+
+    def where(self, offset: int) -> tuple[int, int]:
+        if self.newlines is None:
+            return self.line, self.column + offset
+        k = bisect.bisect_left(self.newlines, offset)
+        if k == 0:
+            return self.line, self.column + offset
+        return self.line + k, offset - self.newlines[k - 1]
+
+    def span(self, a: int, b: int) -> Span:
+        if self.newlines is None:
+            line, column, pos = self.line, self.column, self.pos
+            return _span(line, column + a, line, column + b, pos + a, pos + b)
+        line, column = self.where(a)
+        end_line, end_column = self.where(b)
+        return _span(line, column, end_line, end_column, self.pos + a, self.pos + b)
+
+
+def _fast_constructor(cls: type, names: tuple[str, ...]) -> Any:
+    """A constructor taking every field positionally that fills the instance dict
+    directly, skipping the frozen dataclass's per-field __setattr__ (three times faster;
+    this is the parser's hot path on big files). The result is an ordinary instance.
+    Falls back to the class itself if its fields ever differ from `names`."""
+    if tuple(f.name for f in dataclasses.fields(cls)) != names:
+        return cls
+    args = ", ".join(names)
+    body = "".join(f"    d[{n!r}] = {n}\n" for n in names)
+    source = (
+        f"def make({args}):\n    node = new(cls)\n    d = node.__dict__\n{body}    return node\n"
+    )
+    scope: dict[str, Any] = {"new": _object_new, "cls": cls}
+    exec(source, scope)  # noqa: S102 - generated from the dataclass's own field names
+    return scope["make"]
+
+
+_span = _fast_constructor(Span, ("line", "column", "end_line", "end_column", "start", "end"))
+_make_name = _fast_constructor(Name, ("text", "span"))
+_make_and = _fast_constructor(And, ("operands", "span"))
+_make_is = _fast_constructor(Is, ("input", "set", "hedges", "negated", "span"))
+_make_consequent = _fast_constructor(Consequent, ("action", "term", "value", "span"))
+_make_rule = _fast_constructor(
+    Rule,
+    ("antecedent", "consequents", "name", "weight", "comments", "trailing_comment", "span"),
 )
-_RULE_HEAD_RE = re.compile(r"rule\s+" + _W + r"\s*:", re.IGNORECASE)
 
 
-def _sub_span(tok: Any, a: int, b: int) -> Span:
-    """The span of characters [a, b) of a token's text."""
-    text = str(tok)
-    start = tok.start_pos
-    if tok.line == tok.end_line:  # the usual case: a one-line token
-        column = tok.column
-        return Span(tok.line, column + a, tok.line, column + b, start + a, start + b)
-    nl = text.count("\n", 0, a)
-    if nl == 0:
-        line, column = tok.line, tok.column + a
-    else:
-        line, column = tok.line + nl, a - text.rfind("\n", 0, a)
-    nl_b = nl + text.count("\n", a, b)
-    if nl_b == nl:
-        end_line, end_column = line, column + (b - a)
-    else:
-        end_line, end_column = tok.line + nl_b, b - text.rfind("\n", 0, b)
-    return Span(line, column, end_line, end_column, start + a, start + b)
+def _conditions(at: _Locator, text: str, a: int, b: int) -> Is | And:
+    """The conditions of a plain conjunction in text[a:b]: one Is, or their And."""
+    conditions = [_condition(at, m) for m in _CONDITION_RE.finditer(text, a, b)]
+    if len(conditions) == 1:
+        return conditions[0]
+    first, last = conditions[0].span, conditions[-1].span
+    return _make_and(tuple(conditions), _join(first, last))
 
 
-def _condition(tok: Any, m: re.Match) -> Is:
-    hedges = tuple(h.lower() for h in m.group(3).split())
-    return Is(
-        Name(m.group(1), _sub_span(tok, m.start(1), m.end(1))),
-        Name(m.group(4), _sub_span(tok, m.start(4), m.end(4))),
-        hedges,  # type: ignore[arg-type]
+def _condition(at: _Locator, m: re.Match) -> Is:
+    hedges = tuple(h.lower() for h in m.group(3).split()) if m.group(3) else ()
+    s1, e1 = m.span(1)
+    s4, e4 = m.span(4)
+    s0, e0 = m.span()
+    return _make_is(
+        _make_name(m.group(1), at.span(s1, e1)),
+        _make_name(m.group(4), at.span(s4, e4)),
+        hedges,
         m.group(2) is not None,
-        _sub_span(tok, m.start(), m.end()),
+        at.span(s0, e0),
     )
 
 
@@ -137,6 +182,10 @@ class _Builder:
         self.depth: dict[int, int] = {}
         self.keep: list[Any] = []  # keeps nodes alive so their ids stay unique
         self.rule_starts: dict[int, Span] = {}  # id(rule name) → span of `rule`
+
+    def collect_comment(self, tok: Any) -> Any:
+        self.comments.append(tok)
+        return tok
 
     # ---------------------------------------------------------------- leaves
     def _error(self, code: str, message: str, span: Span, help: str | None = None) -> None:
@@ -319,7 +368,7 @@ class _Builder:
             tok = c[0]
             m = _RULE_HEAD_RE.match(str(tok))
             assert m is not None
-            name = Name(m.group(1), _sub_span(tok, m.start(1), m.end(1)))
+            name = Name(m.group(1), _Locator(tok).span(*m.span(1)))
         else:
             tok = c[0]
             name = self._name(c[1])
@@ -329,29 +378,44 @@ class _Builder:
 
     def conjunction(self, c: list) -> Is | And:
         tok = c[0]
-        conditions = [_condition(tok, m) for m in _CONDITION_RE.finditer(str(tok))]
-        if len(conditions) == 1:
-            return conditions[0]
-        return And(tuple(conditions), _join(conditions[0].span, conditions[-1].span))
+        return _conditions(_Locator(tok), str(tok), 0, len(tok))
 
     def consequents(self, c: list) -> tuple[Consequent, ...]:
         if isinstance(c[0], Consequent):
             return tuple(c)
         tok = c[0]
+        return self._consequents(_Locator(tok), str(tok), 0, len(tok))
+
+    def _consequents(self, at: _Locator, text: str, a: int, b: int) -> tuple[Consequent, ...]:
         out = []
-        for m in _CONSEQUENT_RE.finditer(str(tok)):
+        for m in _CONSEQUENT_RE.finditer(text, a, b):
             value = None
             if m.group(3) is not None:
-                value = self._number_text(m.group(3), _sub_span(tok, m.start(3), m.end(3)))
+                value = self._number_text(m.group(3), at.span(*m.span(3)))
             out.append(
-                Consequent(
-                    Name(m.group(1), _sub_span(tok, m.start(1), m.end(1))),
-                    Name(m.group(2), _sub_span(tok, m.start(2), m.end(2))),
+                _make_consequent(
+                    _make_name(m.group(1), at.span(*m.span(1))),
+                    _make_name(m.group(2), at.span(*m.span(2))),
                     value,
-                    _sub_span(tok, m.start(), m.end()),
+                    at.span(*m.span()),
                 )
             )
         return tuple(out)
+
+    def plain_rule(self, c: list) -> Rule:
+        """A whole plain rule lexed as one token (see fastpath.PLAIN_RULE)."""
+        tok = c[0]
+        text = str(tok)
+        m = _PLAIN_RULE_RE.match(text)
+        assert m is not None
+        at = _Locator(tok)
+        name = _make_name(m.group(1), at.span(*m.span(1))) if m.group(1) is not None else None
+        antecedent = _conditions(at, text, *m.span(2))
+        consequents = self._consequents(at, text, *m.span(3))
+        weight = None
+        if m.group(4) is not None:
+            weight = self._number_text(m.group(4), at.span(*m.span(4)))
+        return _make_rule(antecedent, consequents, name, weight, (), None, at.span(0, len(text)))
 
     def _nested(self, node: Any, operands: Sequence[Any]) -> Any:
         depth = 1 + max(self.depth.get(id(o), 1) for o in operands)
@@ -379,7 +443,7 @@ class _Builder:
         if len(c) == 1:  # CONDITION: a whole plain condition as one token
             m = _CONDITION_RE.match(str(c[0]))
             assert m is not None
-            return _condition(c[0], m)
+            return _condition(_Locator(c[0]), m)
         negated = False
         hedges: list[str] = []
         for tok in c[2:-1]:
@@ -409,19 +473,46 @@ _builder = _Builder()
 _parser: Any = None
 
 
+def _cache_file() -> str | None:
+    """Where Lark may keep its analysed grammar between runs (saves ~0.1 s per lint):
+    a per-user cache folder, keyed by the grammar's hash and Lark's version. None when
+    there is no writable place (then the grammar is analysed every time)."""
+    import hashlib
+    import os
+
+    import lark
+
+    if os.environ.get("KFDQN_NO_GRAMMAR_CACHE"):
+        return None
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    folder = os.path.join(base, "kfdqn")
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError:
+        return None
+    if not os.access(folder, os.W_OK):
+        return None
+    digest = hashlib.sha256(grammar_text().encode("utf-8")).hexdigest()[:16]
+    return os.path.join(folder, f"kfr-{digest}-lark{lark.__version__}.cache")
+
+
 def _get_parser() -> Any:
     global _parser
     if _parser is None:
         from lark import Lark
 
-        _parser = Lark(
-            grammar_text(),
+        options = dict(
             parser="lalr",
             lexer="contextual",
             transformer=_builder,
-            lexer_callbacks={"COMMENT": lambda tok: _builder.comments.append(tok) or tok},
+            lexer_callbacks={"COMMENT": _builder.collect_comment},
             maybe_placeholders=False,
         )
+        cache = _cache_file()
+        try:
+            _parser = Lark(grammar_text(), cache=cache or False, **options)
+        except Exception:  # a stale or broken cache file: analyse the grammar afresh
+            _parser = Lark(grammar_text(), **options)
     return _parser
 
 

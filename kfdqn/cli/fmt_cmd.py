@@ -1,0 +1,102 @@
+"""`kfdqn fmt PATH... [--check]`: rewrite rule files in the canonical layout.
+
+Comments and the order of items are kept; only layout changes (see
+`kfdqn.dsl.printer`). The new text is written to a temporary file beside the original
+and moved over it, so a file is never left half-written. A file with a syntax error is
+left alone (its diagnostics are shown, exit 1). With `--check` nothing is written and
+the exit code is 1 when some file would change. Paths rewritten go to stdout.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from kfdqn.errors import KfdqnError, UnreadableFileError
+
+
+def format_text(text: str, filename: str):
+    """(new text, diagnostics): new text is None when the file does not parse."""
+    from kfdqn.dsl.parser import parse_syntax
+    from kfdqn.dsl.printer import dumps
+
+    tree, diagnostics = parse_syntax(text, filename)
+    if tree is None:
+        return None, diagnostics
+    new = dumps(tree)
+    again, _ = parse_syntax(new, filename)
+    if again != tree:  # a printer bug must never change what a file means
+        raise KfdqnError(
+            f"{filename}: formatting would change the file's meaning; left unchanged",
+            "please report this as a bug, with the file",
+        )
+    return new, []
+
+
+def write_atomically(path: Path, text: str) -> None:
+    directory = path.parent
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as handle:
+            handle.write(text)
+        with contextlib.suppress(OSError):  # keep the file's permissions where we can
+            os.chmod(tmp, path.stat().st_mode & 0o7777)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def fmt(
+    paths: Annotated[list[Path], typer.Argument(help="The .kfr files to format.", metavar="PATH...")],
+    check: Annotated[
+        bool, typer.Option("--check", help="Change nothing; exit 1 if a file would change.")
+    ] = False,
+) -> None:
+    """Rewrite .kfr files in the canonical layout, comments kept."""
+    from kfdqn.dsl import read_source
+    from kfdqn.dsl.diagnostics import render_text
+
+    unreadable = failed = changed = 0
+    for path in paths:
+        try:
+            text, diagnostics = read_source(path)
+        except UnreadableFileError as error:
+            unreadable += 1
+            sys.stderr.write(f"error: {error.message}\n")
+            continue
+        new = None
+        if text is not None:
+            new, diagnostics = format_text(text, str(path))
+        if new is None:
+            failed += 1
+            sources = {str(path): text} if text is not None else {}
+            sys.stderr.write(render_text(diagnostics, sources))
+            sys.stderr.write(f"error: {path} was not formatted (it does not parse)\n")
+            continue
+        raw = path.read_bytes().decode("utf-8", errors="replace")
+        if new == raw:
+            continue
+        changed += 1
+        if check:
+            sys.stderr.write(f"would reformat {path}\n")
+        else:
+            write_atomically(path, new)
+            sys.stdout.write(f"{path}\n")
+    verb = "would reformat" if check else "reformatted"
+    sys.stderr.write(f"{verb} {changed} of {len(paths)} file{'s' * (len(paths) != 1)}\n")
+    if unreadable:
+        raise typer.Exit(2)
+    if failed or (check and changed):
+        raise typer.Exit(1)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("fmt")(fmt)
