@@ -24,7 +24,7 @@ Severity = Literal["error", "warning"]
 CODES: dict[str, tuple[Severity, str]] = {
     # ---- syntax and text
     "KFR001": ("error", "syntax error: unexpected token or character"),
-    "KFR002": ("error", "unexpected end of file (an unterminated construct)"),
+    "KFR002": ("error", "unterminated construct (a block or bracket never closed)"),
     "KFR003": ("error", "malformed number"),
     "KFR004": ("error", "expression nested too deeply"),
     "KFR005": ("error", "the file is not UTF-8 text"),
@@ -68,7 +68,6 @@ CODES: dict[str, tuple[Severity, str]] = {
     "KFR303": ("error", "action index outside the env's Discrete action space"),
     "KFR304": ("warning", "universe reaches beyond the env's observation bounds"),
     "KFR305": ("error", "the env's spaces cannot be checked against (not Box / Discrete)"),
-    "KFR306": ("warning", "an env action no declared action uses"),
 }
 
 

@@ -437,7 +437,10 @@ class _Builder:
     def paren(self, c: list) -> Any:
         inner = c[1]
         node = dataclasses.replace(inner, span=_join(_tok_span(c[0]), _tok_span(c[2])))
-        return self._nested(node, [inner]) if not isinstance(inner, Is) else node
+        if id(inner) in self.depth:  # parentheses add no level of their own
+            self.depth[id(node)] = self.depth[id(inner)]
+            self.keep.append(node)
+        return node
 
     def is_expr(self, c: list) -> Is:
         if len(c) == 1:  # CONDITION: a whole plain condition as one token
@@ -540,6 +543,8 @@ _LOWER_KEYWORDS = {
     "LEARNED", "ACTION", "OUTPUT", "DEFAULT", "RULE", "VERY", "SOMEWHAT",
 }  # fmt: skip
 _ITEM_STARTS = {"KNOWLEDGE", "OPTION", "INPUT", "ACTION", "OUTPUT", "RULE", "IF"}
+_LAST_WORD_RE = re.compile(r"(?<![A-Za-z0-9_])([A-Za-z_][A-Za-z0-9_]*)\s*\Z")
+_ITEM_WORDS = {"knowledge", "option", "input", "action", "output", "rule", "if"}
 
 
 def _terminal_name(t: str) -> str:
@@ -612,6 +617,30 @@ def _syntax_diagnostic(error: Exception, text: str, index: LineIndex, filename: 
             return at_end(expected)
         span = _tok_span(tok)
         value = str(tok)
+        # An item keyword (`action`, `rule` ...) inside a block, read as a name or hit
+        # as a token: the block above lost its closing bracket.
+        candidates = [(tok.start_pos, value.split(None, 1)[0] if value.split() else value)]
+        window = max(0, tok.start_pos - 200)
+        before = _LAST_WORD_RE.search(text, window, tok.start_pos)
+        if before is not None:
+            candidates.append((before.start(1), before.group(1)))
+        for word_pos, word in candidates:
+            if word.lower() not in _ITEM_WORDS:
+                continue
+            unclosed = _unclosed_bracket(text[:word_pos])
+            if unclosed is None:
+                continue
+            pos, ch = unclosed
+            opened = index.span(pos, pos + 1)
+            at = index.span(word_pos, word_pos + len(word))
+            return Diagnostic.make(
+                "KFR002",
+                f"'{ch}' opened on line {opened.line} is never closed before '{word}'",
+                at,
+                filename,
+                f"add the closing '{_OPENERS[ch]}' before line {at.line}",
+                [Note(f"this '{ch}' is never closed", opened)],
+            )
         shown = value if len(value) <= 40 else value[:37] + "..."
         message = f"unexpected '{shown}'; expected {_expected(expected)}"
         help_text = None
