@@ -423,3 +423,63 @@ def test_many_rules_compile_to_a_single_level() -> None:
     knowledge = compile_knowledge(cartpole_like())
     assert len(knowledge.spec.levels) == 1
     assert [len(level.nodes) for level in knowledge.spec.levels] == [4]
+
+
+def gaussian_and_tree(seed: int) -> A.KnowledgeFile:
+    """Plain AND rules over gaussians (hedges and weights allowed): the paper's kind of
+    knowledge, which the compiler evaluates as one exponential of a matrix product."""
+    rng = random.Random(seed)
+    inputs, sets = [], []
+    for i in range(3):
+        set_defs = []
+        for j in range(2):
+            set_defs.append(A.SetDef(_n(f"s{j}"), _mf("gaussian", rng.uniform(-1, 1),
+                                                       rng.uniform(0.3, 1.5))))
+            sets.append((f"x{i}", f"s{j}"))
+        inputs.append(A.Input(_n(f"x{i}"), A.ObsIndex(i), _num(-2), _num(2), tuple(set_defs)))
+    rules = []
+    for _ in range(rng.randint(1, 6)):
+        conditions = tuple(
+            A.Is(_n(x), _n(s), tuple(rng.choice(["very", "somewhat"])
+                                     for _ in range(rng.choice([0, 0, 1]))))
+            for x, s in rng.sample(sets, rng.randint(1, 4))
+        )
+        antecedent = conditions[0] if len(conditions) == 1 else A.And(conditions)
+        weight = _num(rng.uniform(0.2, 1.0)) if rng.random() < 0.3 else None
+        rules.append(A.Rule(antecedent, (A.Consequent(_n(f"a{rng.randrange(2)}"), _n("hi")),),
+                            weight=weight))
+    return A.KnowledgeFile((
+        *inputs, A.Action(_n("a0"), 0), A.Action(_n("a1"), 1),
+        A.OutputBlock((A.OutputTerm(_n("lo"), _num(0)), A.OutputTerm(_n("hi"), _num(1))),
+                      _n("lo")),
+        *rules,
+    ))
+
+
+@pytest.mark.parametrize("seed", range(10))
+@pytest.mark.parametrize("learn", [False, True])
+def test_gaussian_and_rules_equal_the_reference(seed: int, learn: bool) -> None:
+    tree = gaussian_and_tree(seed)
+    knowledge = compile_knowledge(tree, learn_memberships=learn, dtype=torch.float64)
+    assert knowledge._log_gaussian  # this test is about that evaluation path
+    if learn:
+        generator = torch.Generator().manual_seed(seed)
+        with torch.no_grad():
+            for parameter in knowledge.parameters():
+                parameter.add_(0.2 * torch.randn(parameter.shape, generator=generator,
+                                                 dtype=parameter.dtype))
+    _check_against_reference(knowledge, tree, random_obs(seed, 16) / 2, learned=learn)
+
+
+def test_gaussian_and_rules_pass_gradcheck() -> None:
+    tree = gaussian_and_tree(3)
+    knowledge = compile_knowledge(tree, learn_memberships=True, dtype=torch.float64)
+    assert knowledge._log_gaussian
+    obs = random_obs(3, 5) / 2
+    names = [n for n, _ in knowledge.named_parameters()]
+    start = tuple(p.detach().clone().requires_grad_(True) for _, p in knowledge.named_parameters())
+
+    def scores(*params: torch.Tensor) -> torch.Tensor:
+        return torch.func.functional_call(knowledge, dict(zip(names, params, strict=True)), (obs,))
+
+    assert torch.autograd.gradcheck(scores, start, eps=1e-6, atol=1e-6)

@@ -99,6 +99,8 @@ class FuzzyKnowledge(nn.Module):
         self.spec = spec
         self.learn_memberships = learn_memberships
         self.eps = float(eps)
+        # As a tensor too: adding a Python float costs a scalar-to-tensor copy per call.
+        self.register_buffer("_eps", torch.tensor(self.eps, dtype=dtype), persistent=False)
         self.rule_labels: list[str] = list(spec.rule_labels)
         self.action_names: list[str] = list(spec.action_names)
         self.input_names: list[str] = list(spec.input_names)
@@ -113,6 +115,8 @@ class FuzzyKnowledge(nn.Module):
         self._build_memberships(dtype)
         self._build_leaves()
         self._build_levels(dtype)
+        self._build_log_gaussian(dtype)
+        self._refresh()
         self._obs_dim: int | None = None
         self._plain_obs = all(f.kind == "index" and not f.absolute for f in spec.features)
         if obs_dim is not None:
@@ -182,7 +186,6 @@ class FuzzyKnowledge(nn.Module):
                     "trapezoid_width_raw",
                     [[mf.softplus_inverse(w) if w > 0 else 0.0 for w in ws] for ws in widths],
                 )
-        self._refresh()
 
     def _effective_trapezoid(self):
         width_S3 = F.softplus(self.trapezoid_width_raw) * self.trapezoid_has_width
@@ -215,6 +218,38 @@ class FuzzyKnowledge(nn.Module):
             for kind, values in self._membership_consts().items():
                 for j, value in enumerate(values):
                     self._const(f"_{kind}_c{j}", value.detach().clone())
+            if self._log_gaussian:
+                # exponent_k = sum_s M[k, s] * (-0.5 / sigma_s^2) * (x_s - c_s)^2
+                self._const("_log_gaussian_Mk", self._log_gaussian_M * self._gaussian_c1.T)
+
+    def _build_log_gaussian(self, dtype: torch.dtype) -> None:
+        """A file of plain AND rules over gaussians (the paper's kind of knowledge) needs
+        no product at all: a product of gaussians is one exponential of a weighted sum
+        of squared distances, `f = exp(M @ (k * (x - c)^2))`, with `M[k, s]` the power
+        of set s in rule k (1, or the hedges' exponent). One matrix product replaces the
+        per-set exp, the gather and the product."""
+        sets, leaves, levels = self.spec.sets, self.spec.leaves, self.spec.levels
+        self._log_gaussian = (
+            len(levels) == 1
+            and all(s.kind == "gaussian" for s in sets)
+            and all(n.rule is not None and n.op == "prod" and not any(n.negated)
+                    for n in levels[0].nodes)
+            and not any(self.spec.root_negated)
+            and len(levels[0].nodes) * len(sets) <= 1_000_000
+        )
+        if not self._log_gaussian:
+            return
+        M = torch.zeros(self.spec.n_rules, len(sets), dtype=dtype)
+        for node in levels[0].nodes:
+            for child in node.children:
+                leaf = leaves[child]
+                M[node.rule, self._mu_row[leaf.set_index]] += leaf.exponent
+        self._const("_log_gaussian_M", M)
+        # Rules come out in file order on this path (weights too).
+        self._rule_order_identity = True
+        weights = torch.tensor(self.spec.rule_weights, dtype=dtype).unsqueeze(1)
+        self._const("_post_scale", weights)
+        self._const("_post_offset", torch.zeros_like(weights))
 
     def _build_leaves(self) -> None:
         leaves = self.spec.leaves
@@ -450,10 +485,25 @@ class FuzzyKnowledge(nn.Module):
         return obs_BD, single
 
     def _firing(self, obs_BD: torch.Tensor) -> torch.Tensor:
-        return self._circuit(self._leaves(self._memberships(self._features(obs_BD))))
+        return self._firing_from(self._features(obs_BD), "x")
+
+    def _firing_from(self, x_CB: torch.Tensor, rows: str) -> torch.Tensor:
+        """Firing strengths [R, B] (circuit order) from features or input values."""
+        if not self._log_gaussian:
+            return self._circuit(self._leaves(self._memberships(x_CB, rows)))
+        x_SB = x_CB.index_select(0, getattr(self, f"_gaussian_{rows}_idx"))
+        if self.learn_memberships:
+            center_S1, k_S1 = self._membership_consts()["gaussian"]
+            exponent_RB = self._log_gaussian_M @ ((x_SB - center_S1).square() * k_S1)
+        else:
+            exponent_RB = self._log_gaussian_Mk @ (x_SB - self._gaussian_c0).square()
+        firing_RB = exponent_RB.exp()
+        if self._post_affine:
+            firing_RB = torch.addcmul(self._post_offset, firing_RB, self._post_scale)
+        return firing_RB
 
     def _zeta(self, firing_RB: torch.Tensor) -> torch.Tensor:
-        return firing_RB / (firing_RB.sum(0, keepdim=True) + self.eps)
+        return firing_RB / (firing_RB.sum(0, keepdim=True) + self._eps)
 
     def _scores(self, weights_RB: torch.Tensor) -> torch.Tensor:
         theta_AR = self.theta
@@ -464,8 +514,8 @@ class FuzzyKnowledge(nn.Module):
     def _normalised_scores(self, firing_RB: torch.Tensor) -> torch.Tensor:
         """`zeta @ theta.T`, normalising after the product: dividing the [B, A] scores
         by `sum f + eps` costs far less than dividing the [R, B] firings."""
-        total_B1 = firing_RB.sum(0).unsqueeze(1) + self.eps
-        return self._scores(firing_RB) / total_B1
+        total_1B = firing_RB.sum(0, keepdim=True) + self._eps
+        return self._scores(firing_RB) / total_1B.T
 
     def forward(self, obs_BD: torch.Tensor) -> torch.Tensor:
         """Scores [B, A] (or [A] for one observation [D])."""
@@ -505,8 +555,7 @@ class FuzzyKnowledge(nn.Module):
         the observation features: what the rules say at any point of the inputs' space
         (`kfdqn plot --surface`), even where no observation lands."""
         x_IB = x_BI.to(self.theta.dtype).T
-        firing_RB = self._circuit(self._leaves(self._memberships(x_IB, rows="input")))
-        return self._normalised_scores(firing_RB)
+        return self._normalised_scores(self._firing_from(x_IB, "input"))
 
     def probs(self, obs_BD: torch.Tensor) -> torch.Tensor:
         """`softmax(score_scale * scores)` over actions."""
