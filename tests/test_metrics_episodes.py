@@ -201,6 +201,8 @@ def test_cartpole_training_figures():
     assert figures["mad"] == pytest.approx(expected_mad * 50 / 300)
     assert figures["env_steps"] == 3000 and figures["env_steps_per_s"] == 10.0
     assert "episodes_to_successes" not in figures
+    # success is the max return here: the mean return of successes would always be 200
+    assert "mean_success_return" not in figures
 
 
 def test_mountaincar_training_figures_use_recorded_success():

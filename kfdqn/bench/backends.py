@@ -8,6 +8,7 @@ config and seed alone, never from which worker ran it or in which order.
 from __future__ import annotations
 
 import multiprocessing
+import signal
 import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -37,11 +38,25 @@ def _describe(error: BaseException) -> tuple[str, str | None]:
     return f"{type(error).__name__}: {error}", detail
 
 
+def quiet_env_warnings() -> None:
+    """Gymnasium warns that CartPole-v0 / MountainCar-v0 are out of date each time one
+    is made; the paper's envs are chosen on purpose and the bench already showed the
+    warning once, so workers do not repeat it for every run."""
+    import warnings
+
+    warnings.filterwarnings("ignore", message=r".*is out of date.*")
+
+
 def _init_worker() -> None:
     # Several jobs share the machine's cores; one thread each avoids oversubscription.
     import torch
 
     torch.set_num_threads(1)
+    quiet_env_warnings()
+    # Ctrl-C reaches the whole process group; the parent decides and terminates the
+    # workers (train() keeps checkpoints atomic and cuts a torn metrics line on resume),
+    # so workers ignore it rather than each printing a traceback.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def run_local(jobs: Sequence[RunJob], job_fn: JobFunction, workers: int,
@@ -79,9 +94,14 @@ def run_local(jobs: Sequence[RunJob], job_fn: JobFunction, workers: int,
                 results.append(result)
                 on_done(result)
     except BaseException:
+        # The executor has no public "kill the workers": take its processes before
+        # shutdown forgets them, so that an interrupted bench leaves no orphan runs.
+        processes = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
-        for process in list(getattr(pool, "_processes", {}).values()):
+        for process in processes:
             process.terminate()
+        for process in processes:
+            process.join(timeout=10)
         raise
     pool.shutdown(wait=True)
     return results
@@ -89,6 +109,7 @@ def run_local(jobs: Sequence[RunJob], job_fn: JobFunction, workers: int,
 
 def _call_job(job_fn: JobFunction, job: RunJob) -> dict[str, Any]:
     """The Ray task: a plain function, so that `job_fn` may be any picklable callable."""
+    quiet_env_warnings()
     return job_fn(job)
 
 

@@ -67,12 +67,17 @@ def run_bench(options: BenchOptions, *, job_fn: JobFunction = execute_job,
 
     display = _Progress(len(jobs), len(skipped), enabled=progress)
     with display:
-        if options.backend == "local":
-            results = run_local(todo, job_fn, options.workers, display.started,
-                                display.finished)
-        else:
-            results = run_ray(todo, job_fn, options.workers, options.address,
-                              display.started, display.finished)
+        try:
+            if options.backend == "local":
+                results = run_local(todo, job_fn, options.workers, display.started,
+                                    display.finished)
+            else:
+                results = run_ray(todo, job_fn, options.workers, options.address,
+                                  display.started, display.finished)
+        except KeyboardInterrupt:
+            display.note("bench interrupted: finished runs are kept; rerun the same "
+                         "command to resume the others")
+            raise
     failed = [r for r in results if r.error is not None]
     errors = {r.job.name: r.error for r in failed}
 
@@ -154,6 +159,10 @@ class _Progress:
                 self._progress.console.print(
                     f"[red]run {result.job.name} failed:[/red] {result.error}")
         self._refresh()
+
+    def note(self, text: str) -> None:
+        if self._progress is not None:
+            self._progress.console.print(text)
 
     def _refresh(self) -> None:
         if self._progress is None:

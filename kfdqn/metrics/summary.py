@@ -20,6 +20,12 @@ def _uses_success(log: EpisodeLog, spec: MetricSpec) -> bool:
     return has_success_signal(log) or spec.success_return is not None
 
 
+def _success_is_max_return(spec: MetricSpec) -> bool:
+    """CartPole: success *is* the max return, so the mean return of successes says
+    nothing and is left out."""
+    return spec.max_return is not None and spec.success_return == spec.max_return
+
+
 def training_figures(log: EpisodeLog, spec: MetricSpec) -> dict[str, Any]:
     """The paper's training figures for one run."""
     figures: dict[str, Any] = {
@@ -41,7 +47,8 @@ def training_figures(log: EpisodeLog, spec: MetricSpec) -> dict[str, Any]:
     if _uses_success(log, spec) and log:
         sr = spec.success_return
         figures["success_rate"] = ep.success_rate(log, sr)
-        figures["mean_success_return"] = ep.mean_success_return(log, sr)
+        if not _success_is_max_return(spec):
+            figures["mean_success_return"] = ep.mean_success_return(log, sr)
         if spec.success_count is not None:
             figures["episodes_to_successes"] = ep.episodes_to_successes(
                 log, spec.success_count, sr)
@@ -68,8 +75,9 @@ def evaluation_figures(episodes: EpisodeLog, spec: MetricSpec) -> dict[str, Any]
     if _uses_success(episodes, spec) and episodes:
         flags = successes_of(episodes, spec.success_return)
         figures["test_success_rate"] = float(flags.mean())
-        figures["test_mean_success_return"] = (
-            float(returns[flags].mean()) if flags.any() else None)
+        if not _success_is_max_return(spec):
+            figures["test_mean_success_return"] = (
+                float(returns[flags].mean()) if flags.any() else None)
     if spec.bands:
         for label, share in ep.return_bands(returns, spec.bands).items():
             figures[f"test band {label}"] = share
