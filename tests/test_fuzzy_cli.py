@@ -245,3 +245,26 @@ def test_plot_bad_options_fail_cleanly(capsys, args: list[str], code: int, needl
     captured = capsys.readouterr()
     assert captured.out == ""
     assert needle in captured.err and "Traceback" not in captured.err
+
+
+def test_play_render_without_its_dependencies_fails_cleanly(monkeypatch, capsys) -> None:
+    import gymnasium
+
+    import kfdqn.envs.lookup as lookup
+
+    real_make_env = lookup.make_env
+
+    def make_env(env_id, render_mode=None, **kwargs):
+        env = real_make_env(env_id, **kwargs)
+
+        def reset(*args, **kw):
+            raise gymnasium.error.DependencyNotInstalled("pygame is not installed")
+
+        env.reset = reset
+        return env
+
+    monkeypatch.setattr(lookup, "make_env", make_env)
+    assert main(["play", "--rules", str(CARTPOLE), "--episodes", "1", "--render"]) == 1
+    captured = capsys.readouterr()
+    assert "pygame" in captured.err and "without --render" in captured.err
+    assert "Traceback" not in captured.err and captured.out == ""

@@ -22,9 +22,12 @@ def register(app: typer.Typer) -> None:
             "`for ENV_ID`, if any).")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print JSON for tools.")] = False,
     ) -> None:
-        """Per rule: each antecedent's membership, the firing strength, the normalised
-        weight and its contribution to each action's score; then the scores and the
-        chosen action."""
+        """Show why the knowledge picks its action for one observation.
+
+        Per rule: each condition's membership, the firing strength, the normalised
+        weight and what it adds to each action's score; then the scores, the
+        probabilities and the chosen action.
+        """
         from kfdqn.fuzzy.explain import explain, parse_obs, render_explanation
         from kfdqn.fuzzy.loading import load_knowledge
 

@@ -41,8 +41,12 @@ def register(app: typer.Typer) -> None:
         as_json: Annotated[bool, typer.Option(
             "--json", help="Print JSON (summary + episodes).")] = False,
     ) -> None:
-        """Play the knowledge alone (greedy, no learning) and report mean, median, min and
-        max return, episode length, and the success rate where the env defines one."""
+        """Play the knowledge alone (greedy, no learning): the bar every learner must beat.
+
+        Reports mean, median, min and max return and episode length, and the success
+        rate where the env defines one (MountainCar: reaching the flag; robot envs:
+        info["success"]). Episode i resets with seed SEED+i.
+        """
         import torch
         from rich.progress import Progress
 

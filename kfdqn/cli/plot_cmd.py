@@ -25,8 +25,11 @@ def register(app: typer.Typer) -> None:
             help="With --surface: hold another input at VALUE (default: its universe's "
             "middle). Repeatable.")] = None,
     ) -> None:
-        """Plot every input's membership functions over its universe (in the terminal,
-        or as a PNG with --out); --surface X Y draws the knowledge's preferred action."""
+        """Plot a rule file's membership functions, or its decision surface.
+
+        Every input's sets over its universe, in the terminal (or a PNG with --out).
+        --surface X Y draws the preferred action and its margin over two inputs.
+        """
         from kfdqn.dsl import load_file
         from kfdqn.errors import UsageError
         from kfdqn.fuzzy import plot

@@ -82,41 +82,59 @@ def play_episodes(
     Returns one dict per episode: `episode`, `seed`, `return`, `length`, `success`
     (bool, or None when the env defines no success), `terminated`, `truncated`.
     """
+    import gymnasium
+
     from kfdqn.envs.lookup import make_env
 
     env = make_env(env_id, render_mode=render_mode)
-    results: list[dict[str, Any]] = []
     try:
-        check_fits(knowledge, env)
-        by_termination = _success_by_termination(env)
-        dtype = knowledge.theta.dtype
-        with torch.no_grad():
-            for i in range(episodes):
-                obs, info = env.reset(seed=seed + i)
-                total, length = 0.0, 0
-                terminated = truncated = False
-                while not (terminated or truncated):
-                    obs_D = torch.as_tensor(obs, dtype=dtype)
-                    action = int(knowledge.greedy_action(obs_D))
-                    obs, reward, terminated, truncated, info = env.step(action)
-                    total += float(reward)
-                    length += 1
-                if "success" in info:
-                    success: bool | None = bool(info["success"])
-                elif by_termination:
-                    success = bool(terminated)
-                else:
-                    success = None
-                result = {
-                    "episode": i, "seed": seed + i, "return": total, "length": length,
-                    "success": success, "terminated": bool(terminated),
-                    "truncated": bool(truncated),
-                }
-                results.append(result)
-                if on_episode is not None:
-                    on_episode(result)
+        return _play(knowledge, env, episodes, seed, on_episode)
+    except gymnasium.error.DependencyNotInstalled as error:
+        # Rendering is the usual culprit (pygame); the env itself was built fine.
+        raise KfdqnError(
+            f"cannot run {env_id} with rendering: {error}",
+            hint="install the package named above, or play without --render",
+        ) from error
     finally:
         env.close()
+
+
+def _play(
+    knowledge: FuzzyKnowledge,
+    env,
+    episodes: int,
+    seed: int,
+    on_episode: Callable[[dict[str, Any]], None] | None,
+) -> list[dict[str, Any]]:
+    results: list[dict[str, Any]] = []
+    check_fits(knowledge, env)
+    by_termination = _success_by_termination(env)
+    dtype = knowledge.theta.dtype
+    with torch.no_grad():
+        for i in range(episodes):
+            obs, info = env.reset(seed=seed + i)
+            total, length = 0.0, 0
+            terminated = truncated = False
+            while not (terminated or truncated):
+                obs_D = torch.as_tensor(obs, dtype=dtype)
+                action = int(knowledge.greedy_action(obs_D))
+                obs, reward, terminated, truncated, info = env.step(action)
+                total += float(reward)
+                length += 1
+            if "success" in info:
+                success: bool | None = bool(info["success"])
+            elif by_termination:
+                success = bool(terminated)
+            else:
+                success = None
+            result = {
+                "episode": i, "seed": seed + i, "return": total, "length": length,
+                "success": success, "terminated": bool(terminated),
+                "truncated": bool(truncated),
+            }
+            results.append(result)
+            if on_episode is not None:
+                on_episode(result)
     return results
 
 
