@@ -170,6 +170,14 @@ def test_a_module_from_another_file_is_refused():
         export_text(RICH, _module(other))
 
 
+def test_diverged_values_are_refused():
+    knowledge = _module(RICH)
+    with torch.no_grad():
+        knowledge.gaussian_center[0] = float("nan")
+    with pytest.raises(ExportError, match="NaN or infinity"):
+        export_text(RICH, knowledge)
+
+
 def test_a_source_with_errors_is_refused():
     with pytest.raises(DiagnosticsError):
         export_text(RICH.replace("push_left IS large\n", "push_left IS larg\n", 1), _module(RICH))

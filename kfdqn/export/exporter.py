@@ -71,12 +71,14 @@ def export_text(
     """The original `source_text` with `knowledge`'s learned values written in. Raises
     DiagnosticsError when the source does not lint clean, ExportError when `knowledge`
     was not compiled from it or the result would not read back faithfully."""
-    from kfdqn.dsl import loads, parse
-    from kfdqn.dsl.diagnostics import has_errors
+    from kfdqn.dsl import parse
+    from kfdqn.dsl.diagnostics import has_errors, summary
 
     bom = BOM if source_text.startswith(BOM) else ""
     text = source_text[len(bom):]
-    tree = loads(text, filename)
+    tree, before = parse(text, filename)
+    if tree is None or has_errors(before):
+        raise DiagnosticsError(f"{filename}: {summary(before)}", before, {filename: text})
     baseline_module = _compile_like(tree, knowledge)
     if (baseline_module.rule_labels != knowledge.rule_labels
             or baseline_module.action_names != knowledge.action_names
@@ -86,10 +88,11 @@ def export_text(
             hint="export a run with the rules.kfr saved in its own run directory",
         )
     learned = knowledge.learned_values()
-    for value in learned.theta.values():
-        if not math.isfinite(value):
-            raise ExportError("the learned scores hold NaN or infinity; nothing to export",
-                              hint="export an earlier checkpoint of the run")
+    values = [*learned.theta.values(),
+              *(v for params in learned.memberships.values() for v in params.values())]
+    if not all(math.isfinite(v) for v in values):
+        raise ExportError("the learned values hold NaN or infinity; nothing to export",
+                          hint="export an earlier checkpoint of the run")
     plan = plan_export(tree, text, learned, baseline_module.learned_values())
     out = apply_patches(text, plan.patches)
 
@@ -103,7 +106,6 @@ def export_text(
         )
     _check_reads_back(exported, knowledge, learned, filename)
     notes = list(plan.notes)
-    _, before = parse(text, filename)
     for code, message in sorted(_warnings(diagnostics) - _warnings(before)):
         notes.append(f"the exported file has a new lint warning {code}: {message}")
     return ExportResult(

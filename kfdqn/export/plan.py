@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from kfdqn.dsl import ast
 from kfdqn.dsl.semantics import default_name_of, terms_of
@@ -24,7 +25,7 @@ from kfdqn.export.numbers import format_float32, nearest_term, to_float32
 from kfdqn.export.patch import Patch
 
 
-class LearnedLike:
+class LearnedLike(Protocol):
     """What the plan reads (`kfdqn.fuzzy.module.LearnedValues` has this shape):
     `theta[(action, rule label)]` and `memberships[(input, set)][param]`."""
 
