@@ -49,7 +49,9 @@ def env_spaces(env_id: str) -> EnvSpaces:
 
 
 def lint(
-    paths: Annotated[list[Path], typer.Argument(help="The .kfr files to check.", metavar="PATH...")],
+    paths: Annotated[
+        list[Path], typer.Argument(help="The .kfr files to check.", metavar="PATH...")
+    ],
     env: Annotated[
         str | None,
         typer.Option("--env", help="Also check against this env's observation and action spaces."),
