@@ -187,7 +187,8 @@ def test_lint_imports_no_torch(tmp_path):
         "from kfdqn.cli.app import main\n"
         f"code = main(['lint', {str(CARTPOLE)!r}])\n"
         "assert code == 0, code\n"
-        "heavy = [m for m in ('torch', 'gymnasium', 'pybullet', 'matplotlib') if m in sys.modules]\n"
+        "names = ('torch', 'gymnasium', 'pybullet', 'matplotlib')\n"
+        "heavy = [m for m in names if m in sys.modules]\n"
         "print(heavy)\n"
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}

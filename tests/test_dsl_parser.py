@@ -195,8 +195,10 @@ def test_author_order_is_kept():
 
 
 def test_names_that_are_keywords_elsewhere():
-    tree = syntax("input input = obs[0] in [0, 1] { max = gaussian(0, 1) }\naction output = 0\n"
-                  "output { small = 0 default small }\nIF input IS max THEN output IS small\n")  # fmt: skip
+    tree = syntax(
+        "input input = obs[0] in [0, 1] { max = gaussian(0, 1) }\naction output = 0\n"
+        "output { small = 0 default small }\nIF input IS max THEN output IS small\n"
+    )
     assert tree.rules[0].antecedent == is_("input", "max")
     assert syntax(dumps(tree)) == tree
 

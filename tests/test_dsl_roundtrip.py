@@ -8,8 +8,8 @@ from pathlib import Path
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from kfdqn.dsl import dumps, parse
 from kfdqn.dsl import ast as A
+from kfdqn.dsl import dumps, parse
 from kfdqn.dsl.parser import parse_syntax
 
 ROOT = Path(__file__).resolve().parents[1]
