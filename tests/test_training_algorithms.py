@@ -1,0 +1,103 @@
+"""Every algorithm trains on CartPole through the real `train()`; same seed, same numbers."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from kfdqn.training.config import ALGORITHMS, default_config
+from kfdqn.training.run import train
+
+RULES = Path(__file__).resolve().parents[1] / "rules" / "cartpole.kfr"
+KEYS = {"episode", "return", "length", "success", "stage", "env_steps", "loss",
+        "knowledge_loss", "m", "wall_time"}
+
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Training runs single-threaded (as `train` does): on a shared machine extra
+    intra-op threads only add contention."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+def small_config(algo: str, episodes: int = 8, **changes):
+    config = default_config("CartPole-v0", algo)
+    config.episodes = episodes
+    config.max_episode_steps = 40  # short episodes keep the test fast
+    config.learning_starts = 64
+    config.guided_episodes = 3
+    config.knowledge_sync = 2
+    config.checkpoint_every = 4
+    for key, value in changes.items():
+        setattr(config, key, value)
+    return config
+
+
+def records(run_dir: Path) -> list[dict]:
+    return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_each_algorithm_trains_a_few_hundred_steps(algo, tmp_path):
+    config = small_config(algo)
+    summary = train(config, RULES if algo == "kfdqn" else None, tmp_path / "run", progress=False)
+    log = records(tmp_path / "run")
+    assert [r["episode"] for r in log] == list(range(config.episodes))
+    assert all(set(r) == KEYS for r in log)
+    assert log[-1]["env_steps"] == sum(r["length"] for r in log) == summary["env_steps"]
+    assert summary["env_steps"] >= 150
+    losses = [r["loss"] for r in log if r["loss"] is not None]
+    assert losses and all(math.isfinite(v) for v in losses)
+    assert all(r["success"] is None for r in log)  # CartPole defines no success
+    if algo == "kfdqn":
+        assert [r["stage"] for r in log] == ["guided"] * 3 + ["hybrid"] * 5
+        assert all(r["m"] is None for r in log[:3])
+        assert [r["m"] for r in log[3:]] == pytest.approx(
+            [0.35 + 0.6 * math.exp(-i) for i in range(5)])
+        assert any(r["knowledge_loss"] is not None for r in log)
+        assert (tmp_path / "run" / "rules.kfr").read_bytes() == RULES.read_bytes()
+    else:
+        assert {r["stage"] for r in log} == {"train"}
+        assert all(r["m"] is None and r["knowledge_loss"] is None for r in log)
+        assert not (tmp_path / "run" / "rules.kfr").exists()
+    assert (tmp_path / "run" / "checkpoints" / "last.pt").is_file()
+    saved = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert saved["episodes"] == config.episodes and saved["algo"] == algo
+
+
+def _without_wall_time(log: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k != "wall_time"} for r in log]
+
+
+@pytest.mark.parametrize("algo", ["kfdqn", "double-dqn", "actor-critic"])
+def test_same_seed_same_numbers(algo, tmp_path):
+    rules = RULES if algo == "kfdqn" else None
+    train(small_config(algo, episodes=6, seed=3), rules, tmp_path / "a", progress=False)
+    train(small_config(algo, episodes=6, seed=3), rules, tmp_path / "b", progress=False)
+    train(small_config(algo, episodes=6, seed=4), rules, tmp_path / "c", progress=False)
+    a, b, c = (_without_wall_time(records(tmp_path / n)) for n in "abc")
+    assert a == b
+    assert a != c
+
+
+def test_truncation_bootstraps_unless_told_otherwise():
+    import numpy as np
+
+    from kfdqn.agents import build_agent
+
+    obs = np.zeros(4, dtype=np.float32)
+    for terminal_on_truncation, expected in ((False, 0.98), (True, 0.0)):
+        config = small_config("dqn", terminal_on_truncation=terminal_on_truncation)
+        agent = build_agent(config, 4, 2, np.random.default_rng(0))
+        agent.observe(obs, 0, 1.0, obs, False, True)  # time limit
+        agent.observe(obs, 0, 1.0, obs, True, False)  # termination
+        stored = agent.buffer.state_dict()["arrays"]["discount"].tolist()
+        assert stored == pytest.approx([expected, 0.0])

@@ -1,0 +1,192 @@
+"""KFDQN's parts against the paper's formulas: HYL target (eq. 18), HYAS (Algorithm 1),
+the knowledge update (eq. 13) and the θ ← θ⁻ sync."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch.nn import functional as F
+
+from kfdqn.agents import build_agent
+from kfdqn.agents.kfdqn import hyas_action, hyl_target
+from kfdqn.dsl import load_file
+from kfdqn.fuzzy import compile_knowledge
+from kfdqn.training.config import default_config
+
+RULES = Path(__file__).resolve().parents[1] / "rules" / "cartpole.kfr"
+
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Training runs single-threaded (as `train` does): on a shared machine extra
+    intra-op threads only add contention."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+def make_agent(**changes):
+    config = default_config("CartPole-v0", "kfdqn")
+    config.learning_starts = 32
+    config.batch_size = 16
+    for key, value in changes.items():
+        setattr(config, key, value)
+    knowledge = compile_knowledge(load_file(RULES), n_actions=2, obs_dim=4)
+    torch.manual_seed(0)
+    return build_agent(config, 4, 2, np.random.default_rng(0), knowledge), knowledge
+
+
+def random_obs(n: int, seed: int = 0) -> np.ndarray:
+    scale = np.array([1.0, 1.0, 0.15, 1.0], dtype=np.float32)
+    return np.random.default_rng(seed).normal(size=(n, 4)).astype(np.float32) * scale
+
+
+def test_hyl_target_on_a_hand_built_batch_equals_eq_18():
+    reward = torch.tensor([1.0, 0.5, -1.0])
+    terminated = torch.tensor([0.0, 1.0, 0.0])
+    gamma, m = 0.9, 0.35
+    target_next = torch.tensor([[1.0, 3.0], [2.0, -1.0], [0.5, 0.25]])
+    online_next = torch.tensor([[4.0, -2.0], [7.0, 8.0], [1.5, 0.5]])
+    af_next = torch.tensor([0, 1, 1])
+    y = hyl_target(reward, gamma * (1 - terminated), target_next, online_next, af_next, m)
+    by_hand = [
+        1.0 + 0.9 * (0.35 * 3.0 + 0.65 * 4.0),
+        0.5,  # terminal: no bootstrap
+        -1.0 + 0.9 * (0.35 * 0.5 + 0.65 * 0.5),
+    ]
+    assert y.tolist() == pytest.approx(by_hand)
+
+
+def test_agent_hyl_loss_uses_eq_18_with_the_knowledge_action_of_s_next():
+    agent, knowledge = make_agent(guided_episodes=0)
+    obs = random_obs(65)
+    for i in range(64):
+        agent.observe(obs[i], i % 2, 1.0, obs[i + 1], i % 7 == 0, False)
+    agent.begin_episode(2)  # hybrid stage, i = 2
+    batch = agent.buffer.sample(np.random.default_rng(5))
+    loss = agent.q_loss(batch).detach()
+    with torch.no_grad():
+        s, s_next = batch["obs"], batch["next_obs"]
+        af = knowledge.greedy_action(s_next)
+        m = 0.35 + 0.6 * math.exp(-2)
+        y = batch["reward"] + batch["discount"] * (
+            m * agent.target_net(s_next).max(1).values
+            + (1 - m) * agent.q_net(s_next).gather(1, af[:, None]).squeeze(1))
+        q_sa = agent.q_net(s).gather(1, batch["action"][:, None]).squeeze(1)
+        expected = 0.5 * ((q_sa - y) ** 2).mean()
+    assert float(loss) == pytest.approx(float(expected), rel=1e-5)
+
+
+def test_guided_stage_loss_is_cross_entropy_on_the_knowledge_action():
+    agent, knowledge = make_agent(guided_episodes=5)
+    obs = random_obs(40)
+    for i in range(39):
+        agent.observe(obs[i], 0, 1.0, obs[i + 1], False, False)
+    agent.begin_episode(1)
+    batch = agent.buffer.sample(np.random.default_rng(1))
+    with torch.no_grad():
+        expected = F.cross_entropy(agent.q_net(batch["obs"]),
+                                   knowledge.greedy_action(batch["obs"]))
+    assert float(agent.q_loss(batch).detach()) == pytest.approx(float(expected), rel=1e-5)
+
+
+def test_hyas_function_follows_algorithm_1():
+    kp, qp = np.array([0.7, 0.3]), np.array([0.1, 0.9])
+    assert hyas_action(0.005, 0.01, False, 0, kp, qp, 0.1, 0.08) == 0  # p < e: a_f
+    assert hyas_action(0.5, 0.01, True, 1, kp, qp, 0.1, 0.08) == 1  # stage 1: a_f
+    # stage 2: argmax(0.1·[0.7, 0.3] + 0.08·[0.1, 0.9]) = argmax([0.078, 0.102]) = 1
+    assert hyas_action(0.5, 0.01, False, 0, kp, qp, 0.1, 0.08) == 1
+    assert hyas_action(0.5, 0.01, False, 0, kp, qp, 0.4, 0.08) == 0
+
+
+def test_hyas_in_the_agent_both_stages():
+    agent, knowledge = make_agent(guided_episodes=3)
+    obs = random_obs(200, seed=2)
+    with torch.no_grad():
+        af = knowledge.greedy_action(torch.from_numpy(obs)).numpy()
+        kp = knowledge.probs(torch.from_numpy(obs)).numpy()
+        qp = torch.softmax(agent.q_net(torch.from_numpy(obs)), 1).numpy()
+    hybrid = np.argmax(0.1 * kp + 0.08 * qp, axis=1)
+    assert (hybrid != af).any(), "the test needs states where the two choices differ"
+
+    agent.begin_episode(2)  # stage 1: the knowledge acts, always
+    assert [agent.act(o) for o in obs] == af.tolist()
+
+    agent.begin_episode(3)  # stage 2 with e = 0: always the hybrid action
+    agent.config.hyas_eps = 0.0
+    assert [agent.act(o) for o in obs] == hybrid.tolist()
+    agent.config.hyas_eps = 1.0  # p < e always: a_f
+    assert [agent.act(o) for o in obs] == af.tolist()
+
+
+def test_no_hyas_ablation_acts_epsilon_greedy_on_q_in_stage_2():
+    agent, _ = make_agent(guided_episodes=1, ablations=["no-hyas"],
+                          exploration_initial_eps=0.0, exploration_final_eps=0.0)
+    obs = random_obs(50, seed=3)
+    agent.begin_episode(1)
+    with torch.no_grad():
+        greedy = agent.q_net(torch.from_numpy(obs)).argmax(1).tolist()
+    assert [agent.act(o) for o in obs] == greedy
+
+
+def test_closed_form_knowledge_gradient_equals_autograd():
+    agent, _ = make_agent()
+    assert agent.cache_firing
+    obs = random_obs(60, seed=4)
+    for i in range(59):
+        agent.observe(obs[i], i % 2, 1.0, obs[i + 1], False, False)
+    batch = agent.buffer.sample(np.random.default_rng(2))
+    loss = agent._knowledge_gradient(batch).detach()
+    grad = agent.learner.theta.grad.clone()
+    theta = agent.learner.theta.detach().clone().requires_grad_(True)
+    logits = agent.learner.zeta(batch["obs"]) @ theta.T
+    expected = F.cross_entropy(agent.score_scale * logits, batch["action"])
+    expected.backward()
+    assert float(loss) == pytest.approx(float(expected.detach()), rel=1e-5)
+    assert torch.allclose(grad, theta.grad, atol=1e-6)
+
+
+def _drive_episode(agent, episode: int, obs: np.ndarray) -> None:
+    agent.begin_episode(episode)
+    for i in range(len(obs) - 1):
+        agent.observe(obs[i], agent.act(obs[i]), 1.0, obs[i + 1], False, i == len(obs) - 2)
+    agent.end_episode()
+
+
+def test_knowledge_sync_copies_learner_into_guide_every_knowledge_sync_episodes():
+    agent, _ = make_agent(guided_episodes=1, knowledge_sync=3, knowledge_learning_rate=0.05)
+    start = agent.guide.theta.detach().clone()
+    synced_after = []
+    for episode in range(6):
+        _drive_episode(agent, episode, random_obs(40, seed=episode))
+        guide, learner = agent.guide.theta.detach(), agent.learner.theta.detach()
+        if torch.equal(guide, learner):
+            synced_after.append(episode)
+        else:
+            # between syncs the guide holds the value of the last sync
+            assert not torch.equal(learner, start)
+    assert synced_after == [2, 5]
+    assert not torch.equal(agent.guide.theta.detach(), start)
+
+
+def test_no_update_ablation_freezes_the_knowledge():
+    agent, _ = make_agent(guided_episodes=1, knowledge_sync=1, ablations=["no-update"])
+    start = agent.guide.theta.detach().clone()
+    for episode in range(3):
+        _drive_episode(agent, episode, random_obs(40, seed=episode))
+    assert torch.equal(agent.guide.theta.detach(), start)
+    assert torch.equal(agent.learner.theta.detach(), start)
+
+
+def test_random_knowledge_init_leaves_the_guide_as_written():
+    agent, knowledge = make_agent(knowledge_init="random")
+    written = compile_knowledge(load_file(RULES), n_actions=2, obs_dim=4).theta.detach()
+    assert torch.equal(agent.guide.theta.detach(), written)
+    assert not torch.equal(agent.learner.theta.detach(), written)
