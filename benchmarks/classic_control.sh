@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# The paper's classic-control comparison (sections 5.2-5.4): CartPole-v0 and
+# MountainCar-v0, KFDQN against DQN, Double DQN, Dueling DQN and the rules alone,
+# 500 training episodes, 10 seeds, 500 greedy test episodes per run on unseen seeds.
+#
+#   benchmarks/classic_control.sh            # both envs
+#   SEEDS=2 EPISODES=30 OUT_ROOT=/tmp/smoke benchmarks/classic_control.sh CartPole-v0  # smoke
+#
+# Results: benchmarks/results/<env>/results.md, results.json and PNG figures; then
+# `benchmarks/make_results.py` writes benchmarks/RESULTS.md beside the paper's numbers.
+# Rerunning the same command resumes: finished runs are skipped, unfinished ones
+# continue from their last checkpoint.
+#
+# Cost: 2 envs x 4 learners x 10 seeds = 80 training runs of up to 100,000 env steps
+# each. At the ~200-1,000 env steps/s a run gets on one core, that is several hours
+# with WORKERS=2; raise WORKERS on a bigger machine or use BACKEND=ray ADDRESS=...
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+SEEDS="${SEEDS:-10}"
+EPISODES="${EPISODES:-500}"
+TEST_EPISODES="${TEST_EPISODES:-500}"
+WORKERS="${WORKERS:-2}"
+BACKEND="${BACKEND:-local}"
+ALGOS="${ALGOS:-kfdqn,dqn,double-dqn,dueling-dqn,knowledge}"
+ENVS=("$@")
+[ ${#ENVS[@]} -eq 0 ] && ENVS=(CartPole-v0 MountainCar-v0)
+
+source benchmarks/_kfdqn.sh
+
+for env in "${ENVS[@]}"; do
+  case "$env" in
+    CartPole-v0) rules=rules/cartpole.kfr ;;
+    MountainCar-v0) rules=rules/mountaincar.kfr ;;
+    *) echo "no shipped rules for $env" >&2; exit 2 ;;
+  esac
+  extra=()
+  [ -n "${ADDRESS:-}" ] && extra+=(--address "$ADDRESS")
+  "${KFDQN[@]}" bench --env "$env" --rules "$rules" --algos "$ALGOS" \
+    --seeds "$SEEDS" --episodes "$EPISODES" --test-episodes "$TEST_EPISODES" \
+    --workers "$WORKERS" --backend "$BACKEND" "${extra[@]}" \
+    --out "${OUT_ROOT:-benchmarks/results}/$env"
+done

@@ -1,0 +1,240 @@
+"""Write benchmarks/RESULTS.md: the paper's numbers beside ours, from the benches in
+benchmarks/results/<env>/results.json (made by classic_control.sh, ablations.sh,
+robot.sh). Nothing here is measured: an env without results says so.
+
+    .venv/bin/python benchmarks/make_results.py [--results benchmarks/results]
+
+The paper's numbers are the ones its text states (sections 5.2-5.5, Table 11); figures
+it shows only as bars without a number are left out. "verdict" compares our median
+over seeds with the paper's single run: within 5 % (2 points for shares) is "≈",
+otherwise "better" or "worse" in the figure's own direction.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent
+
+
+@dataclass(frozen=True)
+class PaperFigure:
+    key: str
+    """Our figure key in results.json runs (or a derived key, see DERIVED)."""
+    title: str
+    kind: str
+    """"share", "num", "int" or "s"."""
+    higher_is_better: bool
+    paper: dict[str, float]
+    """Algorithm label → the paper's value."""
+    note: str = ""
+
+
+DERIVED = {
+    # CartPole: share of episodes with return >= 100 = bands 100-199 plus =200.
+    "share >= 100": lambda f: (f["band 100–199"] + f["band =200"])
+    if "band 100–199" in f and "band =200" in f else None,
+}
+
+PAPER: dict[str, list[PaperFigure]] = {
+    "CartPole-v0": [
+        PaperFigure("mad", "MAD of the 50-episode average vs 200", "num", False,
+                    {"kfdqn": 0.4813},
+                    "paper 5.2.4; the largest MAD among its methods is 89.1275 (method "
+                    "not named)"),
+        PaperFigure("share_at_max_return", "share of training episodes at 200", "share",
+                    True, {"kfdqn": 0.87}, "paper 5.2.4, Fig. 11"),
+        PaperFigure("share >= 100", "share of training episodes ≥ 100", "share", True,
+                    {"kfdqn": 0.98}, "paper 5.2.4, Fig. 11"),
+        PaperFigure("success_rate", "training success rate (return 200)", "share", True,
+                    {"kfdqn": 0.87}, "paper 5.2.4"),
+        PaperFigure("test_mean_return", "test mean return", "num", True,
+                    {"kfdqn": 200.0, "dqn": 200.0, "double-dqn": 200.0,
+                     "dueling-dqn": 200.0},
+                    "paper 5.4: every method scored 200 in every test episode"),
+    ],
+    "MountainCar-v0": [
+        PaperFigure("episodes_to_successes", "episodes until 250 successes", "int", False,
+                    {"kfdqn": 252}, "paper 5.3.3, Fig. 18"),
+        PaperFigure("normalised_ma_variance", "variance of the normalised 50-episode "
+                    "average", "num", False,
+                    {"kfdqn": 0.0489, "double-dqn": 0.059, "dueling-dqn": 0.0805},
+                    "paper 5.3.3"),
+        PaperFigure("success_rate", "training success rate", "share", True,
+                    {"kfdqn": 0.99, "double-dqn": 0.78, "dueling-dqn": 0.70},
+                    "paper 5.3.3, Fig. 20"),
+        PaperFigure("mean_success_return", "mean return of successful training "
+                    "episodes", "num", True, {"kfdqn": -113.9779},
+                    "paper 5.3.3; its three baseline values (-114.3352, -149.9409, "
+                    "-178.625) are not attributed to methods in the text"),
+        PaperFigure("band ≥-100", "share of training episodes with return ≥ -100",
+                    "share", True, {"kfdqn": 0.36, "double-dqn": 0.03, "dueling-dqn": 0.07},
+                    "paper 5.3.3 (its wording 'scores less than -100' read as fewer "
+                    "than 100 steps)"),
+        PaperFigure("test_success_rate", "test success rate", "share", True,
+                    {"kfdqn": 1.0, "dqn": 0.0}, "paper 5.4, Fig. 23"),
+        PaperFigure("test band ≥-100", "test share with return ≥ -100", "share", True,
+                    {"kfdqn": 0.26, "double-dqn": 0.20, "dueling-dqn": 0.23},
+                    "paper 5.4, Fig. 23(a)"),
+        PaperFigure("test_mean_success_return", "test mean return of successes", "num",
+                    True, {"kfdqn": -110.512, "double-dqn": -132.984,
+                           "dueling-dqn": -146.958},
+                    "paper 5.4, Fig. 23(c); baselines in the order the text lists them"),
+    ],
+    "robot-goal": [
+        PaperFigure("seconds_to_success_rate", "seconds until 75 % success", "s", False,
+                    {"dqn": 2957.67, "double-dqn": 2174.70, "dueling-dqn": 2272.76,
+                     "kfdqn": 1565.39}, "paper Table 11 (Env1); their machine, not ours"),
+    ],
+    "robot-obstacle": [
+        PaperFigure("seconds_to_success_rate", "seconds until 75 % success", "s", False,
+                    {"dqn": 3919.78, "double-dqn": 3923.80, "dueling-dqn": 5413.21,
+                     "kfdqn": 3717.81}, "paper Table 11 (Env2); their machine, not ours"),
+    ],
+}
+
+COMMANDS = {
+    "CartPole-v0": "benchmarks/classic_control.sh CartPole-v0",
+    "MountainCar-v0": "benchmarks/classic_control.sh MountainCar-v0",
+    "robot-goal": "benchmarks/robot.sh robot-goal",
+    "robot-obstacle": "benchmarks/robot.sh robot-obstacle",
+}
+
+
+def fmt(value: float | None, kind: str) -> str:
+    if value is None:
+        return "–"
+    if kind == "share":
+        return f"{value:.0%}" if abs(value * 100 - round(value * 100)) < 1e-9 else f"{value:.1%}"
+    if kind == "int":
+        return f"{value:,.0f}" if float(value).is_integer() else f"{value:,.1f}"
+    if kind == "s":
+        return f"{value:,.0f} s"
+    return f"{value:.4g}"
+
+
+def per_seed(results: dict, label: str, key: str) -> list[float | None]:
+    values = []
+    for run in results["runs"]:
+        if run["label"] != label or not run["figures"]:
+            continue
+        figures = run["figures"]
+        values.append(DERIVED[key](figures) if key in DERIVED else figures.get(key))
+    return values
+
+
+ORDER = ("kfdqn", "dqn", "double-dqn", "dueling-dqn", "reinforce", "actor-critic",
+         "knowledge")
+
+
+def label_order(label: str) -> tuple[int, str]:
+    """KFDQN first, the baselines in the paper's order, the rules alone, ablations."""
+    return (ORDER.index(label) if label in ORDER else len(ORDER), label)
+
+
+def verdict(ours: float, paper: float, figure: PaperFigure) -> str:
+    tolerance = 0.02 if figure.kind == "share" else 0.05 * max(abs(paper), 1e-9)
+    if abs(ours - paper) <= tolerance:
+        return "≈"
+    better = ours > paper if figure.higher_is_better else ours < paper
+    return "better" if better else "**worse**"
+
+
+def env_section(env_id: str, results: dict | None, figure_path: str | None,
+                report_path: str) -> list[str]:
+    lines = [f"## {env_id}", ""]
+    if results is None:
+        lines += [f"Not run yet: `{COMMANDS[env_id]}`.", ""]
+        return lines
+    s = results["settings"]
+    v = results["versions"]
+    m = results["machine"]
+    lines += [
+        f"Command: `{COMMANDS[env_id]}`, i.e. `{s['command']}`",
+        "",
+        f"{s['seeds']} seeds, {s['episodes'] or 'default'} training episodes, "
+        f"{s['test_episodes']} greedy test episodes per run on unseen seeds. "
+        + ", ".join(f"{k} {val}" for k, val in v.items())
+        + f"; {m['cpu_model'] or m['processor']}, {m['cpu_count']} CPUs.",
+        "",
+        "| figure | algorithm | paper (one run) | ours: median [IQR] (seeds) | verdict |",
+        "|---|---|---|---|---|",
+    ]
+    labels = sorted(results["algorithms"], key=label_order)
+    for figure in PAPER.get(env_id, []):
+        for label in labels:
+            if label not in figure.paper and label != "knowledge":
+                continue
+            values = per_seed(results, label, figure.key)
+            present = [x for x in values if x is not None]
+            paper = figure.paper.get(label)
+            if present:
+                q1, median, q3 = np.percentile(present, [25, 50, 75])
+                ours = f"{fmt(median, figure.kind)} [{fmt(q1, figure.kind)}–" \
+                       f"{fmt(q3, figure.kind)}] ({len(present)}/{len(values)})"
+                judged = verdict(median, paper, figure) if paper is not None else ""
+            else:
+                ours = f"never ({0}/{len(values)})" if values else "not run"
+                judged = "**worse**" if values and paper is not None else ""
+            lines.append(f"| {figure.title} | {label} | {fmt(paper, figure.kind)} | {ours} "
+                         f"| {judged} |")
+    notes = [f"- {f.title}: {f.note}" for f in PAPER.get(env_id, []) if f.note]
+    if notes:
+        lines += ["", "Where the paper's numbers come from:", *notes]
+    lines += ["", "Throughput (per run, median over seeds):", "",
+              "| algorithm | wall time | env steps | env steps/s |", "|---|---|---|---|"]
+    for label in labels:
+        figures = results["algorithms"][label]["figures"]
+
+        def median(key: str, kind: str, figures=figures) -> str:
+            stats = figures.get(key)
+            return fmt(stats["median"], kind) if stats and stats["n"] else "–"
+
+        lines.append(f"| {label} | {median('wall_time', 's')} | {median('env_steps', 'int')} "
+                     f"| {median('env_steps_per_s', 'num')} |")
+    lines.append("")
+    if figure_path:
+        lines += [f"![{env_id} moving-average return]({figure_path})", ""]
+    lines += [f"All tables and figures: [{report_path}]({report_path})", ""]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--results", type=Path, default=ROOT / "results")
+    parser.add_argument("--out", type=Path, default=ROOT / "RESULTS.md")
+    args = parser.parse_args(argv)
+    lines = [
+        "# Benchmark results: the paper's numbers beside ours",
+        "",
+        "Generated by `benchmarks/make_results.py` from the benches in "
+        "`benchmarks/results/`. The paper reports one run per method; ours are the median "
+        "and interquartile range over seeds, with `(k/n)` the seeds that reached the "
+        "figure. A verdict of **worse** means our median is worse than the paper's value.",
+        "",
+    ]
+    for env_id in PAPER:
+        path = args.results / env_id / "results.json"
+        results = json.loads(path.read_text()) if path.exists() else None
+        png = args.results / env_id / "moving_average.png"
+        relative = os.path.relpath(png, args.out.parent) if png.exists() else None
+        report = os.path.relpath(args.results / env_id / "results.md", args.out.parent)
+        lines += env_section(env_id, results, relative, report)
+    handle, temp = tempfile.mkstemp(dir=args.out.parent, prefix=".RESULTS-")
+    with os.fdopen(handle, "w", encoding="utf-8") as stream:
+        stream.write("\n".join(lines))
+    os.replace(temp, args.out)
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
