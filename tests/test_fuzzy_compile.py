@@ -483,3 +483,15 @@ def test_gaussian_and_rules_pass_gradcheck() -> None:
         return torch.func.functional_call(knowledge, dict(zip(names, params, strict=True)), (obs,))
 
     assert torch.autograd.gradcheck(scores, start, eps=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("seed", [2, 8])
+def test_converting_the_module_to_float64_equals_compiling_in_float64(seed: int) -> None:
+    tree = random_tree(seed)
+    converted = compile_knowledge(tree).double()
+    native = compile_knowledge(tree, dtype=torch.float64)
+    obs = random_obs(seed, 32)
+    with torch.no_grad():
+        # float32 parameters widened to float64 differ from float64 ones in the 8th digit.
+        assert torch.allclose(converted(obs), native(obs), atol=1e-6, rtol=0)
+        assert converted(obs).dtype == torch.float64
