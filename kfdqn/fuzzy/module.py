@@ -37,6 +37,9 @@ falls to the lowest index) instead of 0/0."""
 _KINDS = ("gaussian", "trapezoid", "sigmoid")
 """Evaluation groups; `triangle` is evaluated as a trapezoid."""
 
+_NORMALISE_FIRST_MAX = 1 << 16
+"""Up to this many firing values (R x B), zeta is formed before the product with θ."""
+
 _TINY = 1e-30
 """Floor under a membership raised to a fractional power (somewhat = sqrt): the value
 at mu = 0 is still exactly 0, but the gradient stays finite."""
@@ -512,9 +515,13 @@ class FuzzyKnowledge(nn.Module):
         return F.linear(weights_RB.T, theta_AR)
 
     def _normalised_scores(self, firing_RB: torch.Tensor) -> torch.Tensor:
-        """`zeta @ theta.T`, normalising after the product: dividing the [B, A] scores
-        by `sum f + eps` costs far less than dividing the [R, B] firings."""
+        """`zeta @ theta.T`. A small rule base normalises the firings first: with frozen
+        memberships they carry no gradient, so the division stays out of θ's autograd
+        graph (a cheaper backward). A big one divides the [B, A] scores instead, far
+        fewer numbers than the [R, B] firings."""
         total_1B = firing_RB.sum(0, keepdim=True) + self._eps
+        if firing_RB.numel() <= _NORMALISE_FIRST_MAX:
+            return self._scores(firing_RB / total_1B)
         return self._scores(firing_RB) / total_1B.T
 
     def forward(self, obs_BD: torch.Tensor) -> torch.Tensor:
