@@ -9,9 +9,9 @@ Cases:
 
 Each case runs the installed console script when there is one beside this Python
 (`bin/kfdqn`), else `python -c 'from kfdqn.cli.app import run; run()'`, `--repeats`
-times from a temporary working directory; the file reports the median, min and max, the Python / Lark
-versions, the machine's CPU count, and whether torch was imported by lint (it must
-not be). Timings on a shared machine vary: read the spread, not just the median.
+times from a temporary working directory; the file reports the median, min and max,
+the Python / Lark versions, the machine's CPU count, and whether torch was imported by
+lint (it must not be). Timings on a shared machine vary: read the spread, not just the median.
 """
 
 from __future__ import annotations

@@ -36,16 +36,26 @@ def parse(
 ) -> tuple[KnowledgeFile | None, list[Diagnostic]]:
     """Syntax and semantic checks (and env checks when `spaces` is given), sorted by
     position. Never raises for bad input."""
+    import gc
+
     from kfdqn.dsl.analysis import check
     from kfdqn.dsl.parser import parse_syntax
 
-    tree, diagnostics = parse_syntax(text, filename)
-    if tree is not None:
-        diagnostics = diagnostics + check(tree, filename)
-        if spaces is not None:
-            from kfdqn.dsl.binding import check_spaces
+    # A big file's tree is hundreds of thousands of small acyclic objects; the cyclic
+    # collector would rescan them again and again while the checks run.
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        tree, diagnostics = parse_syntax(text, filename)
+        if tree is not None:
+            diagnostics = diagnostics + check(tree, filename)
+            if spaces is not None:
+                from kfdqn.dsl.binding import check_spaces
 
-            diagnostics += check_spaces(tree, spaces, filename)
+                diagnostics += check_spaces(tree, spaces, filename)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
     return tree, sorted(diagnostics, key=sort_key)
 
 

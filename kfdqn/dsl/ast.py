@@ -12,7 +12,7 @@ exporter. It imports nothing heavy (no torch, no gymnasium, no lark).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, Union
+from typing import Literal
 
 # ---------------------------------------------------------------------------
 # Positions
@@ -108,7 +108,7 @@ class Abs:
     span: Span = _span_field()
 
 
-InputExpr = Union[ObsIndex, Feature, Abs]
+InputExpr = ObsIndex | Feature | Abs
 
 
 # ---------------------------------------------------------------------------
@@ -280,7 +280,7 @@ class Or:
     span: Span = _span_field()
 
 
-Antecedent = Union[Is, Not, And, Or]
+Antecedent = Is | Not | And | Or
 
 
 @dataclass(frozen=True)
@@ -308,7 +308,7 @@ class Rule:
     span: Span = _span_field()
 
 
-Item = Union[Header, Option, Input, Action, OutputBlock, Rule]
+Item = Header | Option | Input | Action | OutputBlock | Rule
 
 
 @dataclass(frozen=True)
