@@ -57,7 +57,7 @@ PROJECT_ENVS: dict[str, ProjectEnv] = {
         entry_point=_ROBOT_ENTRY_POINT,
         description="PyBullet mobile robot reaching a target past box and capsule "
         "obstacles laid out per episode (paper section 5.5, Env2).",
-        kwargs={"n_obstacles": 6},
+        kwargs={"n_obstacles": 5},
         observation=_ROBOT_OBS,
         actions=_ROBOT_ACTIONS,
     ),

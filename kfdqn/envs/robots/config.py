@@ -51,7 +51,7 @@ class RobotEnvConfig:
 
     # --- task ----------------------------------------------------------------------
     n_obstacles: int = 0
-    """Obstacles per episode (0 for robot-goal, 6 for robot-obstacle): boxes and
+    """Obstacles per episode (0 for robot-goal, 5 for robot-obstacle): boxes and
     upright capsules, laid out from the env's RNG at every reset."""
     n_blocking: int = 2
     """How many of the obstacles stand on the straight start-target segment (within
@@ -63,9 +63,13 @@ class RobotEnvConfig:
     """Largest obstacle half-width / radius, m."""
     min_start_goal_distance: float = 2.0
     """Start and target are drawn at least this far apart, m."""
-    clearance: float = 0.35
-    """Free space kept around start and target (beyond obstacle surfaces and walls), m;
-    larger than CTH so no episode starts in a collision or targets an unreachable spot."""
+    clearance: float = 0.5
+    """Free space kept around start and target (beyond obstacle footprints and walls),
+    m: CTH plus room to turn on the spot (a turning arc is ~0.15 m across), so no
+    episode starts in, or next to, a collision."""
+    obstacle_gap: float = 1.0
+    """Least free space between two obstacles' footprints and between an obstacle and
+    a wall, m: twice CTH plus 0.5 m, so every passage is wide enough to drive through."""
     max_steps: int = 300
     """Step limit; reaching it truncates the episode (truncated=True, not terminated).
     About 3x the steps of the longest straight drive (7.5 m at 0.1 m per step)."""

@@ -1,6 +1,6 @@
 """`robot-goal` / `robot-obstacle`: a lidar robot driving to a target (paper section 5.5).
 
-One class serves both ids (`n_obstacles = 0` / 6). Observation, float32 (93,) with the
+One class serves both ids (`n_obstacles = 0` / 5). Observation, float32 (93,) with the
 default 90 rays:
 
 - `obs[0:90]`  lidar ranges, m, 360 deg field of view, ray i at (i - 45) * 4 deg from

@@ -64,8 +64,8 @@ def sample_layout(rng: np.random.Generator, cfg: RobotEnvConfig, pool: list[tupl
     - obstacles: `cfg.n_obstacles` bodies picked at random from `pool` (kind, size);
       the first `cfg.n_blocking` stand on the straight start-target segment (so the
       direct drive hits them), the rest anywhere. Each keeps `clearance` from start and
-      target, and a gap of 2 * CTH + 0.1 m to walls and to the other obstacles, so there
-      is always a passage. One that finds no spot in a bounded number of tries is left
+      target, and `obstacle_gap` to walls and to the other obstacles, so there is always
+      a passage. One that finds no spot in a bounded number of tries is left
       out (the layout is still a pure function of the RNG's state).
     """
     limit = cfg.half - cfg.clearance
@@ -87,7 +87,7 @@ def _sample_obstacles(rng, cfg: RobotEnvConfig, pool: list[tuple[str, float]], s
                       goal: tuple[float, float]) -> list[Obstacle]:
     if cfg.n_obstacles == 0 or not pool:
         return []
-    gap = 2 * cfg.cth + 0.1
+    gap = cfg.obstacle_gap
     picks = rng.permutation(len(pool))[: cfg.n_obstacles]
     chosen: list[Obstacle] = []
     sx, sy, (gx, gy) = start.x, start.y, goal
