@@ -89,6 +89,7 @@ class _Checker:
         self.tree = tree
         self.filename = filename
         self.out: list[Diagnostic] = []
+        self.keys: list[object] | None = None  # condition_key per rule, once computed
 
     def add(self, code: str, message: str, span: Span, help: str | None = None, notes=()) -> None:
         self.out.append(Diagnostic.make(code, message, span, self.filename, help, notes))
@@ -530,6 +531,7 @@ class _Checker:
         }
         favoured: set[str] = set()
         seen: dict[object, tuple[int, tuple[float, ...]]] = {}
+        self.keys = [condition_key(rule.antecedent) for rule in rules]
         for k, rule in enumerate(rules):
             given = {
                 c.action.text: (
@@ -542,7 +544,7 @@ class _Checker:
                 top = max(column)
                 best = (a.name.text for a, v in zip(order, column, strict=True) if v == top)
                 favoured.update(best)
-            key = condition_key(rule.antecedent)
+            key = self.keys[k]
             if key in seen:
                 j, other = seen[key]
                 first = rules[j]
@@ -595,6 +597,11 @@ def _atoms(a: Antecedent) -> list[Is]:
 
 def condition_key(a: Antecedent) -> object:
     """Equal for conditions that mean the same up to the order of AND / OR operands."""
+    if type(a) is And and all(type(o) is Is for o in a.operands):  # the common case, inlined
+        return (
+            "and",
+            frozenset(("is", o.input.text, o.set.text, o.hedges, o.negated) for o in a.operands),
+        )
     if isinstance(a, Is):
         return ("is", a.input.text, a.set.text, a.hedges, a.negated)
     if isinstance(a, Not):
@@ -606,9 +613,10 @@ def condition_key(a: Antecedent) -> object:
 def check(tree: KnowledgeFile, filename: str = "<string>") -> list[Diagnostic]:
     """All semantic diagnostics of a parsed tree (numeric coverage checks included when
     the tree has no errors)."""
-    diagnostics = _Checker(tree, filename).run()
+    checker = _Checker(tree, filename)
+    diagnostics = checker.run()
     if not any(d.is_error for d in diagnostics):
         from kfdqn.dsl.coverage import check_coverage
 
-        diagnostics += check_coverage(tree, filename)
+        diagnostics += check_coverage(tree, filename, checker.keys)
     return diagnostics

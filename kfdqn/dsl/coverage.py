@@ -86,7 +86,11 @@ def _hedged(np: Any, mu: Any, atom: Is) -> Any:
     return 1.0 - mu if atom.negated else mu
 
 
-def check_coverage(tree: KnowledgeFile, filename: str) -> list[Diagnostic]:
+def check_coverage(
+    tree: KnowledgeFile, filename: str, keys: list[object] | None = None
+) -> list[Diagnostic]:
+    """KFR206 and KFR207. `keys` are the rules' condition keys when the caller already
+    has them (analysis.condition_key)."""
     inputs = tree.inputs
     rules = tree.rules
     if not inputs or not rules:
@@ -112,7 +116,7 @@ def check_coverage(tree: KnowledgeFile, filename: str) -> list[Diagnostic]:
                     "widen the neighbouring sets or add one there",
                 )
             )
-    out += _dead_regions(tree, filename)
+    out += _dead_regions(tree, filename, keys)
     return out
 
 
@@ -128,23 +132,31 @@ def sample_points(used: list[Input]) -> list[list[float]]:
     return [[lo + (hi - lo) * rng.random() for lo, hi in bounds] for _ in range(SAMPLES)]
 
 
-def _dead_regions(tree: KnowledgeFile, filename: str) -> list[Diagnostic]:
-    named: set[str] = set()
-    for r in tree.rules:
-        named |= _inputs_of(r.antecedent)
-    used = [i for i in tree.inputs if i.name.text in named]
-    if not used:
-        return []
+def _dead_regions(
+    tree: KnowledgeFile, filename: str, keys: list[object] | None = None
+) -> list[Diagnostic]:
+    rules = tree.rules
+    if keys is None:
+        keys = [condition_key(r.antecedent) for r in rules]
     or_max = any(
         o.name.text.lower() == "or" and o.value.text.lower() == "max" for o in tree.options
     )
     # Rules that say the same thing fire the same: evaluate each condition once.
     conditions: dict[object, tuple[Antecedent, float]] = {}
-    for rule in tree.rules:
+    for rule, key in zip(rules, keys, strict=True):
         weight = rule.weight.value if rule.weight is not None else 1.0
-        conditions.setdefault((condition_key(rule.antecedent), weight), (rule.antecedent, weight))
+        if (key, weight) not in conditions:
+            conditions[(key, weight)] = (rule.antecedent, weight)
+    named: set[str] = set()
+    work = 0
+    for antecedent, _ in conditions.values():
+        atoms = _atom_list(antecedent)
+        named.update(a.input.text for a in atoms)
+        work += SAMPLES * len(atoms)
+    used = [i for i in tree.inputs if i.name.text in named]
+    if not used:
+        return []
     points = sample_points(used)
-    work = SAMPLES * sum(len(_atom_list(a)) for a, _ in conditions.values())
     if work <= PYTHON_BUDGET:
         best = _best_python(tree, used, points, list(conditions.values()), or_max)
     else:

@@ -140,11 +140,33 @@ _make_rule = _fast_constructor(
 
 def _conditions(at: _Locator, text: str, a: int, b: int) -> Is | And:
     """The conditions of a plain conjunction in text[a:b]: one Is, or their And."""
-    conditions = [_condition(at, m) for m in _CONDITION_RE.finditer(text, a, b)]
+    if at.newlines is None:
+        conditions = _conditions_one_line(at, text, a, b)
+    else:
+        conditions = [_condition(at, m) for m in _CONDITION_RE.finditer(text, a, b)]
     if len(conditions) == 1:
         return conditions[0]
     first, last = conditions[0].span, conditions[-1].span
     return _make_and(tuple(conditions), _join(first, last))
+
+
+def _conditions_one_line(at: _Locator, text: str, a: int, b: int) -> list[Is]:
+    """`_condition` for every match, inlined for a one-line token (the hot loop of a
+    big file: positions are plain offsets from the token's start)."""
+    line, col, pos = at.line, at.column, at.pos
+    out = []
+    for m in _CONDITION_RE.finditer(text, a, b):
+        (s0, e0), (s1, e1), _, (s3, e3), (s4, e4) = m.regs
+        out.append(
+            _make_is(
+                _make_name(text[s1:e1], _span(line, col + s1, line, col + e1, pos + s1, pos + e1)),
+                _make_name(text[s4:e4], _span(line, col + s4, line, col + e4, pos + s4, pos + e4)),
+                tuple(h.lower() for h in text[s3:e3].split()) if e3 > s3 else (),
+                m.start(2) >= 0,
+                _span(line, col + s0, line, col + e0, pos + s0, pos + e0),
+            )
+        )
+    return out
 
 
 def _condition(at: _Locator, m: re.Match) -> Is:
@@ -387,6 +409,10 @@ class _Builder:
         return self._consequents(_Locator(tok), str(tok), 0, len(tok))
 
     def _consequents(self, at: _Locator, text: str, a: int, b: int) -> tuple[Consequent, ...]:
+        if at.newlines is None:
+            fast = self._consequents_one_line(at, text, a, b)
+            if fast is not None:
+                return fast
         out = []
         for m in _CONSEQUENT_RE.finditer(text, a, b):
             value = None
@@ -398,6 +424,31 @@ class _Builder:
                     _make_name(m.group(2), at.span(*m.span(2))),
                     value,
                     at.span(*m.span()),
+                )
+            )
+        return tuple(out)
+
+    def _consequents_one_line(
+        self, at: _Locator, text: str, a: int, b: int
+    ) -> tuple[Consequent, ...] | None:
+        """`_consequents` inlined for a one-line token without `@` values (the common
+        case); None to take the general path."""
+        line, col, pos = at.line, at.column, at.pos
+        out = []
+        for m in _CONSEQUENT_RE.finditer(text, a, b):
+            (s0, e0), (s1, e1), (s2, e2), (s3, _) = m.regs
+            if s3 >= 0:
+                return None
+            out.append(
+                _make_consequent(
+                    _make_name(
+                        text[s1:e1], _span(line, col + s1, line, col + e1, pos + s1, pos + e1)
+                    ),
+                    _make_name(
+                        text[s2:e2], _span(line, col + s2, line, col + e2, pos + s2, pos + e2)
+                    ),
+                    None,
+                    _span(line, col + s0, line, col + e0, pos + s0, pos + e0),
                 )
             )
         return tuple(out)
