@@ -268,3 +268,42 @@ def test_play_render_without_its_dependencies_fails_cleanly(monkeypatch, capsys)
     captured = capsys.readouterr()
     assert "pygame" in captured.err and "without --render" in captured.err
     assert "Traceback" not in captured.err and captured.out == ""
+
+
+COMPLEX = """\
+knowledge complex
+option or = max
+input x = abs(obs[0]) in [0, 2] {
+    near = triangle(0, 0, 1)
+    far  = trapezoid(0.5, 1.5, 2, 2)
+}
+input y = mean(obs[1:3]) in [-1, 1] {
+    low  = sigmoid(0, -5)
+    high = sigmoid(center=0, slope=5)
+}
+action a = 0
+action b = 1 { push = 2.0  default push }
+output { no = 0.0  yes = 1.0  default no }
+rule r0: IF x IS very near AND NOT (y IS low OR y IS somewhat high) THEN a IS yes
+rule r1: IF x IS NOT far OR y IS high THEN b IS push @ 1.5 WITH 0.5
+IF x IS far THEN a IS no AND b IS push
+"""
+
+
+def test_explain_follows_hedges_not_or_weights_and_own_terms(tmp_path: Path, capsys) -> None:
+    path = tmp_path / "complex.kfr"
+    path.write_text(COMPLEX)
+    assert main(["explain", "--rules", str(path), "--obs=-0.3,0.2,0.4", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["inputs"] == pytest.approx({"x": 0.3, "y": 0.3})
+    r0, r1, r2 = report["rules"]
+    assert r0["condition"] == "x IS very near AND NOT (y IS low OR y IS somewhat high)"
+    near, low, high = (a["value"] for a in r0["antecedents"])
+    assert near == pytest.approx(0.7**2)
+    assert r0["firing"] == pytest.approx(near * (1 - max(low, high)))  # option or = max
+    assert r1["weight"] == 0.5 and r1["firing"] == pytest.approx(0.5)  # NOT far = 1
+    assert r2["rule"] == "#2" and r2["firing"] == 0.0
+    # b's own default (push = 2) for r0; r1's learned 1.5 wins over push.
+    assert r0["contributions"]["b"] == pytest.approx(2.0 * r0["zeta"])
+    assert r1["contributions"]["b"] == pytest.approx(1.5 * r1["zeta"])
+    assert report["action"] == {"index": 1, "name": "b"}

@@ -79,11 +79,14 @@ def explain(tree: ast.KnowledgeFile, knowledge: FuzzyKnowledge, obs: Sequence[fl
         scores = knowledge(obs_D).tolist()
         probs = knowledge.probs(obs_D).tolist()
         action = int(knowledge.greedy_action(obs_D))
+    from kfdqn.dsl.printer import format_antecedent
+
     names = knowledge.action_names
     rules: list[dict[str, Any]] = []
-    for rule in trace.rules:
+    for rule, source in zip(trace.rules, tree.rules, strict=True):
         rules.append({
             "rule": rule.label,
+            "condition": format_antecedent(source.antecedent),
             "antecedents": [
                 {
                     "text": _antecedent_text(leaf),
@@ -125,6 +128,7 @@ def render_explanation(report: dict) -> str:
         lines.append(
             f"rule {rule['rule']}: firing {rule['firing']:.4f}  zeta {rule['zeta']:.4f}{weight}"
         )
+        lines.append(f"    IF {rule['condition']}")
         text_width = max((len(a["text"]) for a in rule["antecedents"]), default=0)
         for antecedent in rule["antecedents"]:
             shown = f"mu {antecedent['membership']:.4f}"
