@@ -588,12 +588,16 @@ _TERMINAL_NAMES = {
     "_AND": "AND",
     "_OR": "OR",
     "$END": "end of file",
+    "CONDITION": "a condition (INPUT IS SET)",
+    "CONJUNCTION": "a condition (INPUT IS SET)",
+    "CONSEQUENTS": "a consequent (ACTION IS TERM)",
 }
 _LOWER_KEYWORDS = {
     "KNOWLEDGE", "FOR", "OPTION", "INPUT", "IN", "OBS", "MIN", "MAX", "MEAN", "ABS",
     "LEARNED", "ACTION", "OUTPUT", "DEFAULT", "RULE", "VERY", "SOMEWHAT",
 }  # fmt: skip
-_ITEM_STARTS = {"KNOWLEDGE", "OPTION", "INPUT", "ACTION", "OUTPUT", "RULE", "IF"}
+_ITEM_STARTS = {"KNOWLEDGE", "OPTION", "INPUT", "ACTION", "OUTPUT", "RULE", "IF",
+                "PLAIN_RULE", "RULE_HEAD"}  # fmt: skip
 _LAST_WORD_RE = re.compile(r"(?<![A-Za-z0-9_])([A-Za-z_][A-Za-z0-9_]*)\s*\Z")
 _ITEM_WORDS = {"knowledge", "option", "input", "action", "output", "rule", "if"}
 
@@ -608,6 +612,11 @@ def _terminal_name(t: str) -> str:
 
 def _expected(names: Sequence[str]) -> str:
     names = set(names)
+    if "CONSEQUENTS" in names:  # a consequent can also start word by word (NAME)
+        names.discard("NAME")
+    if "CONDITION" in names or "CONJUNCTION" in names:
+        names -= {"NAME", "CONJUNCTION"}
+        names.add("CONDITION")
     if names & _ITEM_STARTS and not (names - _ITEM_STARTS - {"$END"}):
         return "a new item (knowledge, option, input, action, output, rule or IF)"
     if names >= _ITEM_STARTS:
@@ -692,9 +701,15 @@ def _syntax_diagnostic(error: Exception, text: str, index: LineIndex, filename: 
                 f"add the closing '{_OPENERS[ch]}' before line {at.line}",
                 [Note(f"this '{ch}' is never closed", opened)],
             )
-        shown = value if len(value) <= 40 else value[:37] + "..."
+        # a fast-path token holds several words: name the first one
+        first = value.split(None, 1)[0] if value.split() else value
+        shown = first if len(first) <= 40 else first[:37] + "..."
         message = f"unexpected '{shown}'; expected {_expected(expected)}"
         help_text = None
+        before = _LAST_WORD_RE.search(text, max(0, tok.start_pos - 200), tok.start_pos)
+        if before is not None and before.group(1).lower() in fastpath.RESERVED_WORDS:
+            word = before.group(1)
+            help_text = f"'{word}' is a keyword here; is something missing before it?"
         if tok.type in {"IF", "RULE"} and "THEN" in expected:
             help_text = "a rule needs THEN and at least one `ACTION IS TERM`"
         elif value.lower() in {"very", "somewhat", "not", "is", "and", "or"} and "NAME" in expected:
