@@ -233,3 +233,34 @@ def test_grammar_holds_the_fast_path_patterns():
 
 def test_grammar_is_the_repository_file():
     assert grammar_text() == (ROOT / "grammar" / "kfr.lark").read_text(encoding="utf-8")
+
+
+THETA_FILE = """\
+input x = obs[0] in [-1, 1] { neg = gaussian(-0.5, 0.5) pos = gaussian(0.5, 0.5) }
+action l = 0 { large = 2.0 tiny = -1.0 default tiny }
+action r = 2
+output { small = 0.0 large = 1.0 default small }
+IF x IS neg THEN l IS large
+IF x IS pos THEN r IS large AND l IS large @ 0.25
+IF x IS NOT pos THEN r IS small
+"""
+
+
+def test_theta_semantics_per_action_terms_learned_values_and_defaults():
+    tree = loads(THETA_FILE)
+    theta = initial_theta(tree)
+    assert theta == [
+        [2.0, 0.25, -1.0],  # l: its own `large`, the @ value, its own default `tiny`
+        [0.0, 0.0, 0.0],  # index 1: declared by no action, the shared default
+        [0.0, 1.0, 0.0],  # r: shared default, shared `large`, `small`
+    ]
+
+
+def test_theta_agrees_with_the_compiled_module():
+    pytest.importorskip("torch")
+    from kfdqn.fuzzy import compile_knowledge
+
+    for tree in (loads(THETA_FILE), loads((ROOT / "rules" / "cartpole.kfr").read_text())):
+        module = compile_knowledge(tree)
+        expected = initial_theta(tree, n_actions=module.theta.shape[0])
+        assert module.theta.detach().tolist() == expected
