@@ -13,6 +13,7 @@ builds an env, so a plain `kfdqn lint` imports neither gymnasium nor torch.
 from __future__ import annotations
 
 import sys
+import warnings
 from enum import Enum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -41,11 +42,15 @@ def env_spaces(env_id: str) -> EnvSpaces:
         import gymnasium
 
         make_env = gymnasium.make  # type: ignore[assignment]
-    env = make_env(env_id)
-    try:
-        return spaces_of(env, label=f"env '{env_id}'")
-    finally:
-        env.close()
+    # Lint reads the spaces only: an env's own warnings (e.g. "CartPole-v0 is out of
+    # date") are not about the rule file.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = make_env(env_id)
+        try:
+            return spaces_of(env, label=f"env '{env_id}'")
+        finally:
+            env.close()
 
 
 def lint(
