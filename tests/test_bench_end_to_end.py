@@ -1,6 +1,7 @@
 """`kfdqn bench` end to end with the real training: 2 algorithms × 2 seeds × a few
-episodes of CartPole with a tiny network, through the CLI, then a rerun after a run lost
-its summary (as if killed after its last checkpoint)."""
+episodes of CartPole with a tiny network, through the CLI; a rerun after a run lost its
+summary (as if killed after its last checkpoint); the same bench on a local Ray
+instance (skipped when Ray, the optional extra `kfdqn[ray]`, is not installed)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ TINY = ["--set", "net_arch=[16]", "--set", "learning_starts=32", "--set", "batch
         "--set", "guided_episodes=2", "--set", "checkpoint_every=2"]
 
 
-def bench_args(out: Path, algos: str = "kfdqn,dqn", seeds: int = 2) -> list[str]:
+def bench_args(out: Path, algos: str = "kfdqn,dqn,knowledge", seeds: int = 2) -> list[str]:
     return ["bench", "--env", "CartPole-v0", "--rules", str(RULES), "--algos", algos,
             "--seeds", str(seeds), "--episodes", "4", "--test-episodes", "2",
             "--workers", "2", "--out", str(out), *TINY]
@@ -34,8 +35,8 @@ def test_bench_trains_every_run_and_writes_the_report(bench, capsys):
     out, code = bench
     assert code == 0
     results = json.loads((out / "results.json").read_text())
-    assert set(results["algorithms"]) == {"kfdqn", "dqn"}
-    for label in ("kfdqn", "dqn"):
+    assert set(results["algorithms"]) == {"kfdqn", "dqn", "knowledge"}
+    for label in ("kfdqn", "dqn", "knowledge"):
         row = results["algorithms"][label]
         assert row["seeds"] == [0, 1] and row["unfinished_seeds"] == []
         figures = row["figures"]
@@ -52,6 +53,7 @@ def test_bench_trains_every_run_and_writes_the_report(bench, capsys):
     assert results["versions"]["torch"] and results["versions"]["gymnasium"]
     markdown = (out / "results.md").read_text()
     assert "| kfdqn | 2 |" in markdown and "| dqn | 2 |" in markdown
+    assert "| knowledge | 2 |" in markdown
     assert (out / "moving_average.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -76,7 +78,7 @@ def test_rerun_resumes_only_the_unfinished_run(bench, capsys):
             if p.parent != lost}
     capsys.readouterr()
     assert main(bench_args(out)) == 0
-    assert "1 runs ran, 3 already finished" in capsys.readouterr().err
+    assert "1 runs ran, 5 already finished" in capsys.readouterr().err
     assert all(p.stat().st_mtime_ns == mtime for p, mtime in kept.items())
     after = json.loads((out / "results.json").read_text())
     timing = ("wall_time", "env_steps_per_s", "seconds_to_success_rate")
@@ -89,9 +91,8 @@ def test_rerun_resumes_only_the_unfinished_run(bench, capsys):
     assert numbers(after, "dqn-seed1") == numbers(before, "dqn-seed1")
 
 
-def test_knowledge_alone_plays_the_rules(tmp_path):
-    out = tmp_path / "out"
-    assert main(bench_args(out, algos="knowledge", seeds=2)) == 0
+def test_knowledge_alone_plays_the_rules(bench):
+    out, _ = bench
     results = json.loads((out / "results.json").read_text())
     row = results["algorithms"]["knowledge"]
     assert row["seeds"] == [0, 1]
@@ -114,3 +115,30 @@ def test_bad_input_exits_1_without_a_traceback(tmp_path, capsys):
     assert main(["bench", "--env", "CartPole-v0", "--algos", "dqn,dqq", "--out",
                  str(tmp_path / "o")]) == 2
     assert "unknown algorithm 'dqq'" in capsys.readouterr().err
+
+
+TIMING = ("wall_time", "env_steps_per_s", "seconds_to_success_rate")
+
+
+def figures_without_timing(out: Path) -> dict:
+    runs = json.loads((out / "results.json").read_text())["runs"]
+    return {run["name"]: {k: v for k, v in run["figures"].items() if k not in TIMING}
+            for run in runs}
+
+
+def test_ray_backend_gives_the_local_backend_numbers(bench, tmp_path):
+    ray = pytest.importorskip("ray")
+    local, _ = bench
+    on_ray = tmp_path / "ray"
+    assert main([*bench_args(on_ray), "--backend", "ray", "--quiet"]) == 0
+    assert not ray.is_initialized(), "the bench shuts down the Ray instance it started"
+    ours, theirs = figures_without_timing(local), figures_without_timing(on_ray)
+    assert sorted(ours) == ["dqn-seed0", "dqn-seed1", "kfdqn-seed0", "kfdqn-seed1",
+                            "knowledge-seed0", "knowledge-seed1"]
+    assert theirs == ours
+    assert json.loads((on_ray / "results.json").read_text())["settings"]["backend"] == "ray"
+
+
+def test_address_needs_the_ray_backend(tmp_path, capsys):
+    assert main([*bench_args(tmp_path / "o"), "--address", "127.0.0.1:6379"]) == 2
+    assert "--address only applies to --backend ray" in capsys.readouterr().err

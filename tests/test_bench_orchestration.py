@@ -154,7 +154,15 @@ def test_interrupted_bench_resumes_only_unfinished_runs(tmp_path, rules):
     out = tmp_path / "out"
     out.mkdir()
     (out / "crash-dqn-seed1").touch()
+    # and kfdqn-seed0 was killed before its first checkpoint in an earlier attempt
+    partial = out / "runs" / "kfdqn-seed0"
+    (partial / "checkpoints").mkdir(parents=True)    # train() makes it before episode 0
+    (partial / "config.toml").write_text("seed = 0\n")
+    (partial / "metrics.jsonl").write_text('{"episode": 0, "return": 1.0}\n')
     first = run_bench(options(out), job_fn=FAKE_JOB, progress=False)
+    # nothing to resume from: it started over, and its log is whole
+    assert calls(out, "kfdqn-seed0") == ["resume=False"]
+    assert len((partial / "metrics.jsonl").read_text().splitlines()) == EPISODES
     assert [r.job.name for r in first.failed] == ["dqn-seed1"]
     assert "simulated crash" in first.failed[0].error
     report = (out / "results.md").read_text()
@@ -172,18 +180,6 @@ def test_interrupted_bench_resumes_only_unfinished_runs(tmp_path, rules):
     assert [json.loads(line)["episode"] for line in lines] == list(range(EPISODES))
     results = json.loads((out / "results.json").read_text())
     assert results["algorithms"]["dqn"]["seeds"] == [0, 1]
-
-
-def test_run_killed_before_its_first_checkpoint_starts_clean(tmp_path, rules):
-    out = tmp_path / "out"
-    partial = out / "runs" / "kfdqn-seed0"
-    (partial / "checkpoints").mkdir(parents=True)    # train() makes it before episode 0
-    (partial / "config.toml").write_text("seed = 0\n")
-    (partial / "metrics.jsonl").write_text('{"episode": 0, "return": 1.0}\n')
-    run_bench(options(out, algos=["kfdqn"], seeds=1), job_fn=FAKE_JOB, progress=False)
-    assert calls(out, "kfdqn-seed0") == ["resume=False"]
-    lines = (partial / "metrics.jsonl").read_text().splitlines()
-    assert len(lines) == EPISODES
 
 
 def test_a_run_dir_of_another_bench_is_refused(finished, tmp_path):

@@ -8,6 +8,7 @@ config and seed alone, never from which worker ran it or in which order.
 from __future__ import annotations
 
 import multiprocessing
+import os
 import signal
 import traceback
 from collections.abc import Callable, Sequence
@@ -49,9 +50,10 @@ def quiet_env_warnings() -> None:
 
 def _init_worker() -> None:
     # Several jobs share the machine's cores; one thread each avoids oversubscription.
-    import torch
-
-    torch.set_num_threads(1)
+    # Set before torch is first imported (the job itself also calls
+    # torch.set_num_threads(1)), so a worker starts without paying torch's import.
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[name] = "1"
     quiet_env_warnings()
     # Ctrl-C reaches the whole process group; the parent decides and terminates the
     # workers (train() keeps checkpoints atomic and cuts a torn metrics line on resume),

@@ -95,12 +95,9 @@ def build_config(job: RunJob):
 
 def execute_job(job: RunJob, train_fn=None, evaluate_fn=None) -> dict[str, Any]:
     """Train (or resume) and test one run; returns a small outcome dict. Runs in a
-    fresh process: one torch thread, since the bench runs several jobs side by side.
+    worker process with one torch thread, since the bench runs several jobs side by side.
     `train_fn` / `evaluate_fn` default to the real `train` and `evaluate`; only tests
     pass others (to exercise resuming without minutes of training)."""
-    import torch
-
-    torch.set_num_threads(1)
     started = time.perf_counter()
     check_identity(job)
     write_json_atomic(job_file(job), job.identity())
@@ -112,7 +109,15 @@ def execute_job(job: RunJob, train_fn=None, evaluate_fn=None) -> dict[str, Any]:
     return {"name": job.name, "seconds": time.perf_counter() - started}
 
 
+def _one_torch_thread() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
 def _execute_training(job: RunJob, run_dir: Path, train_fn, evaluate_fn) -> None:
+    if train_fn is None or evaluate_fn is None:
+        _one_torch_thread()
     if train_fn is None:
         from kfdqn.training.run import train as train_fn
     if evaluate_fn is None:
@@ -160,6 +165,7 @@ KNOWLEDGE_SEED_BLOCK = 100_000
 def _execute_knowledge(job: RunJob, run_dir: Path) -> None:
     """The rules alone, acting greedily: the 'training' log is `episodes` episodes of
     play (nothing learns), the test is `test_episodes` more on the unseen seed."""
+    _one_torch_thread()
     from kfdqn.fuzzy.play import play_episodes
 
     knowledge = None
