@@ -90,6 +90,22 @@ def test_export_computes_the_learned_scores(run, capfd):
     assert b"# my note\r\n" in out
 
 
+def test_learned_memberships_export_to_the_learned_scores(tmp_path, capfd):
+    source = _source(tmp_path)
+    run_dir = tmp_path / "run"
+    train(_config(4, learn_memberships=True), source, run_dir, progress=False)
+    code, out, err = _export(capfd, run_dir)
+    assert code == 0, err
+    text = out.decode("utf-8")
+    assert text.count("= learned gaussian(") == 8  # every set of cartpole.kfr moved
+    learned = load_run_knowledge(run_dir).knowledge
+    exported = compile_knowledge(loads(text), n_actions=2, learn_memberships=True)
+    obs_BD = torch.randn(4096, 4, generator=torch.Generator().manual_seed(1))
+    obs_BD *= torch.tensor([1.5, 1.5, 0.15, 1.5])
+    with torch.no_grad():
+        assert (exported(obs_BD) - learned(obs_BD)).abs().max() < 1e-6
+
+
 def test_a_checkpoint_in_the_middle_of_a_run(run, capfd):
     run_dir, _, root = run
     code, mid, err = _export(capfd, run_dir, "--checkpoint", root / "mid.pt")

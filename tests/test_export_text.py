@@ -151,6 +151,55 @@ def test_exported_file_computes_the_learned_scores():
     assert export_text(result.text, reread).text == result.text
 
 
+@pytest.mark.parametrize("seed", range(12))
+def test_random_learned_values_read_back(seed):
+    """Random subsets of θ moved to random values, to term numbers exactly, or left alone;
+    memberships nudged or not: the export always compiles to the same module."""
+    generator = torch.Generator().manual_seed(seed)
+    knowledge = _module(RICH, learn=seed % 2 == 0)
+    with torch.no_grad():
+        theta = knowledge.theta
+        pick = torch.rand(theta.shape, generator=generator)
+        noise = torch.randn(theta.shape, generator=generator) * 10.0 ** (seed % 5 - 2)
+        theta.copy_(torch.where(pick < 0.4, theta + noise, theta))
+        terms = torch.tensor([0.0, 1.0, 0.25, 0.75])
+        exact = terms[torch.randint(0, 4, theta.shape, generator=generator)]
+        theta.copy_(torch.where(pick > 0.8, exact, theta))
+        if knowledge.learn_memberships:
+            for p in knowledge.parameters():
+                if p is not theta:
+                    p.add_(0.02 * torch.randn(p.shape, generator=generator))
+    result = export_text(RICH, knowledge)
+    reread = compile_knowledge(result.tree, n_actions=2,
+                               learn_memberships=knowledge.learn_memberships)
+    obs_BD = torch.randn(2048, 4, generator=generator) * torch.tensor([2.0, 2.0, 0.2, 2.0])
+    with torch.no_grad():
+        assert torch.equal(reread.theta, knowledge.theta)
+        assert (reread(obs_BD) - knowledge(obs_BD)).abs().max() < 1e-6
+    assert export_text(result.text, reread).text == result.text
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_large_membership_moves_keep_shoulders_and_scores(seed):
+    """Big moves of every membership parameter (the trapezoid's right shoulder and the
+    triangle's left one must stay shoulders) still export to the very same scores."""
+    generator = torch.Generator().manual_seed(seed)
+    knowledge = _module(RICH)
+    with torch.no_grad():
+        for p in knowledge.parameters():
+            p.add_(0.3 * torch.randn(p.shape, generator=generator))
+    result = export_text(RICH, knowledge)
+    fast = next(s for i in result.tree.inputs for s in i.sets if s.name.text == "fast")
+    slow = next(s for i in result.tree.inputs for s in i.sets if s.name.text == "slow")
+    assert fast.mf.params[2].value.text == fast.mf.params[3].value.text
+    assert slow.mf.params[0].value.text == slow.mf.params[1].value.text
+    reread = compile_knowledge(result.tree, n_actions=2, learn_memberships=True)
+    obs_BD = torch.randn(4096, 4, generator=generator) * torch.tensor([2.0, 2.0, 0.2, 4.0])
+    with torch.no_grad():
+        assert (reread(obs_BD) - knowledge(obs_BD)).abs().max() < 1e-6
+        assert reread.learned_values().memberships == knowledge.learned_values().memberships
+
+
 def test_comments_and_crlf_survive_a_real_change():
     text = RICH.replace("\n", "\r\n")
     knowledge = _module(RICH)

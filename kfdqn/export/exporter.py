@@ -93,18 +93,21 @@ def export_text(
     if not all(math.isfinite(v) for v in values):
         raise ExportError("the learned values hold NaN or infinity; nothing to export",
                           hint="export an earlier checkpoint of the run")
-    plan = plan_export(tree, text, learned, baseline_module.learned_values())
-    out = apply_patches(text, plan.patches)
-
-    exported, diagnostics = parse(out, filename)
-    if exported is None or has_errors(diagnostics):
-        raise DiagnosticsError(
-            f"the exported text of {filename} does not lint clean (a bug in kfdqn export); "
-            "nothing was written",
-            diagnostics,
-            {filename: out},
-        )
-    _check_reads_back(exported, knowledge, learned, filename)
+    baseline = baseline_module.learned_values()
+    plan = plan_export(tree, text, learned, baseline)
+    out, exported, diagnostics = _patched(text, plan, filename)
+    reread = _compile_like(exported, knowledge).learned_values()
+    exact = _exact_membership_texts(exported, reread, learned, knowledge.theta.dtype)
+    if exact:
+        plan = plan_export(tree, text, learned, baseline, exact)
+        out, exported, diagnostics = _patched(text, plan, filename)
+        reread = _compile_like(exported, knowledge).learned_values()
+    if _corner_pattern(exported) != _corner_pattern(tree):
+        raise ExportError(
+            f"exporting {filename}: a learned triangle/trapezoid corner cannot be written "
+            "apart from (or onto) its neighbour in decimal; nothing was written",
+            hint="export another checkpoint of the run")
+    _check_reads_back(exported, reread, learned, filename)
     notes = list(plan.notes)
     for code, message in sorted(_warnings(diagnostics) - _warnings(before)):
         notes.append(f"the exported file has a new lint warning {code}: {message}")
@@ -114,9 +117,62 @@ def export_text(
     )
 
 
-def _check_reads_back(exported, knowledge, learned, filename) -> None:
+def _patched(text: str, plan, filename: str):
+    """The patched text, its tree and diagnostics; DiagnosticsError unless it lints clean."""
+    from kfdqn.dsl import parse
+    from kfdqn.dsl.diagnostics import has_errors
+
+    out = apply_patches(text, plan.patches)
+    exported, diagnostics = parse(out, filename)
+    if exported is None or has_errors(diagnostics):
+        raise DiagnosticsError(
+            f"the exported text of {filename} does not lint clean (a bug in kfdqn export); "
+            "nothing was written",
+            diagnostics,
+            {filename: out},
+        )
+    return out, exported, diagnostics
+
+
+def _exact_membership_texts(exported, reread, learned, dtype) -> dict:
+    """For the sets whose written parameters compile one float step away from the
+    learned ones: texts that compile to them exactly (`kfdqn.export.refine`)."""
+    from kfdqn.dsl.analysis import bind_params
+    from kfdqn.export.plan import param_slots
+    from kfdqn.export.refine import exact_texts
+
+    out = {}
+    for inp in exported.inputs:
+        for set_def in inp.sets:
+            key = (inp.name.text, set_def.name.text)
+            if reread.memberships[key] == learned.memberships[key]:
+                continue
+            slots = param_slots(set_def.mf)
+            texts = {name: slot.value.text for name, slot in slots.items()}
+            changed = exact_texts(set_def.mf.kind, bind_params(set_def.mf) or {}, texts,
+                                  learned.memberships[key], dtype)
+            if changed:
+                out[key] = changed
+    return out
+
+
+def _corner_pattern(tree: ast.KnowledgeFile) -> dict[tuple[str, str], tuple[bool, ...]]:
+    """Which neighbouring corners of each triangle/trapezoid coincide: a shoulder or a
+    peak is structure (its width never learns), so the export must keep the pattern."""
+    from kfdqn.dsl.analysis import bind_params
+
+    out = {}
+    for inp in tree.inputs:
+        for set_def in inp.sets:
+            if set_def.mf.kind in ("triangle", "trapezoid"):
+                values = list((bind_params(set_def.mf) or {}).values())
+                out[(inp.name.text, set_def.name.text)] = tuple(
+                    a == b for a, b in zip(values, values[1:], strict=False))
+    return out
+
+
+def _check_reads_back(exported, reread, learned, filename) -> None:
     """The exported text compiles to the learned values, or ExportError."""
-    reread = _compile_like(exported, knowledge).learned_values()
     declared = {a.name.text for a in exported.actions}
     for key, value in learned.theta.items():
         if key[0] in declared and reread.theta[key] != value:

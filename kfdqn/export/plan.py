@@ -67,12 +67,23 @@ def _learned_text(
     return term, None if exact else format_float32(value)
 
 
+MembershipTexts = Mapping[tuple[str, str], Mapping[str, str]]
+"""Texts to write for some parameters, by (input, set) and parameter name."""
+
+
 def plan_export(
-    tree: ast.KnowledgeFile, text: str, learned: LearnedLike, baseline: LearnedLike
+    tree: ast.KnowledgeFile,
+    text: str,
+    learned: LearnedLike,
+    baseline: LearnedLike,
+    membership_texts: MembershipTexts | None = None,
 ) -> ExportPlan:
+    """The patches that write `learned` into `text` (whose tree is `tree`).
+    `membership_texts` replaces the float32 text of the parameters it names (see
+    `kfdqn.export.refine`)."""
     plan = ExportPlan()
     _plan_rules(tree, text, learned, baseline, plan)
-    _plan_memberships(tree, learned, baseline, plan)
+    _plan_memberships(tree, learned, baseline, membership_texts or {}, plan)
     return plan
 
 
@@ -129,7 +140,7 @@ def _patch_consequent(
         plan.patches.append(Patch(term_span.end, term_span.end, f" @ {value_text}"))
 
 
-def _param_slots(mf: ast.MembershipFn) -> dict[str, ast.Param]:
+def param_slots(mf: ast.MembershipFn) -> dict[str, ast.Param]:
     names = ast.MEMBERSHIP_PARAMS[mf.kind]
     slots: dict[str, ast.Param] = {}
     position = 0
@@ -142,20 +153,22 @@ def _param_slots(mf: ast.MembershipFn) -> dict[str, ast.Param]:
     return slots
 
 
-def _plan_memberships(tree, learned, baseline, plan: ExportPlan) -> None:
+def _plan_memberships(tree, learned, baseline, membership_texts, plan: ExportPlan) -> None:
     for inp in tree.inputs:
         for set_def in inp.sets:
             key = (inp.name.text, set_def.name.text)
             new, old = learned.memberships[key], baseline.memberships[key]
+            given = membership_texts.get(key, {})
             names = ast.MEMBERSHIP_PARAMS[set_def.mf.kind]
-            moved = [name for name in names if new[name] != old[name]]
+            moved = [name for name in names if new[name] != old[name] or name in given]
             if not moved:
                 continue
             plan.changed_sets += 1
             if not set_def.learned:
                 at = set_def.mf.kind_span.start
                 plan.patches.append(Patch(at, at, "learned "))
-            slots = _param_slots(set_def.mf)
+            slots = param_slots(set_def.mf)
             for name in moved:
                 span = slots[name].value.span
-                plan.patches.append(Patch(span.start, span.end, format_float32(new[name])))
+                value_text = given.get(name) or format_float32(new[name])
+                plan.patches.append(Patch(span.start, span.end, value_text))
