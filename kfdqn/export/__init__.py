@@ -6,8 +6,9 @@
     diff_trees(a, b, name_a, name_b)              -> KnowledgeDiff  (semantic diff, no torch)
 
 One job per module: `numbers` (float32-exact text, nearest term), `patch` (span
-patches), `plan` (which spans change), `exporter` (patch, then lint and read back),
-`run_dir` (checkpoints), `files` (atomic writes, backups), `diff`.
+patches), `plan` (which spans change), `refine` (exact texts for softplus-stored
+membership parameters), `exporter` (patch, then lint and read back), `run_dir`
+(checkpoints), `files` (atomic writes, backups), `diff`.
 """
 
 from __future__ import annotations
