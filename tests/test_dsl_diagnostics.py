@@ -315,3 +315,24 @@ def test_spaces_of_a_real_env_and_shipped_files_bind_cleanly():
         text, tree, found = check_text(root / "rules" / name, spaces)
         assert found == [], render_text(found, {str(root / "rules" / name): text})
         assert load_file(root / "rules" / name, spaces) == tree
+
+
+def test_dead_region_check_python_and_numpy_paths_agree():
+    pytest.importorskip("numpy")
+    from kfdqn.dsl import coverage
+
+    text = TWO_INPUTS + (
+        "option or = max\n"
+        "IF x IS very neg OR NOT (y IS somewhat pos) THEN l IS large WITH 0.5\n"
+        "IF x IS NOT neg AND y IS very pos THEN r IS large WITH 0\n"
+    )
+    tree, _ = parse(text)
+    used = list(tree.inputs)
+    points = coverage.sample_points(used)
+    conditions = [
+        (r.antecedent, r.weight.value if r.weight is not None else 1.0) for r in tree.rules
+    ]
+    slow = coverage._best_python(tree, used, points, conditions, or_max=True)
+    fast = coverage._best_numpy(tree, used, points, conditions, or_max=True)
+    assert len(slow) == len(fast) == coverage.SAMPLES
+    assert max(abs(a - b) for a, b in zip(slow, fast, strict=True)) < 1e-9

@@ -409,6 +409,7 @@ class _Checker:
             return
         self.unique((r.name for r in rules if r.name is not None), "rule")
         used_sets: dict[str, set[str]] = defaultdict(set)
+        sets_of = {name: {s.name.text for s in inp.sets} for name, inp in inputs.items()}
         terms_by_action = {name: terms_of(tree, a) for name, a in actions.items()}
         default_by_action = {name: default_name_of(tree, a) for name, a in actions.items()}
         missing_default_reported: set[str] = set()
@@ -427,7 +428,7 @@ class _Checker:
                     )
                     continue
                 used_sets[inp.name.text].add(atom.set.text)
-                set_names = [s.name.text for s in inp.sets]
+                set_names = sets_of[inp.name.text]
                 if atom.set.text not in set_names:
                     self.add(
                         "KFR102",

@@ -259,11 +259,10 @@ def _best_numpy(
     if plain_cols:
         logs_SC = np.stack(atom_logs, axis=1)
         counts_CR = np.zeros((len(atom_logs), len(plain_cols)))
-        n_R = np.zeros(len(plain_cols))
-        for r, cols in enumerate(plain_cols):
-            for c in cols:
-                counts_CR[c, r] += 1.0
-            n_R[r] = len(cols)
+        n_R = np.array([len(cols) for cols in plain_cols], dtype=np.float64)
+        col_index = np.fromiter((c for cols in plain_cols for c in cols), dtype=np.intp)
+        rule_index = np.repeat(np.arange(len(plain_cols)), n_R.astype(np.intp))
+        np.add.at(counts_CR, (col_index, rule_index), 1.0)
         log_w_R = np.log(np.maximum(np.array(plain_weight), 1e-300))
         strength_SR = (logs_SC @ counts_CR + log_w_R) / n_R
         # A weight of 0 never fires (log(1e-300) / n is not quite -inf).
