@@ -26,7 +26,8 @@ def fake_train(config, rules_path, out_dir, resume=False, progress=True):
     if not resume and out_dir.exists() and any(out_dir.iterdir()):
         raise RuntimeError("refusing to overwrite a run dir")    # as train() does
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "config.toml").write_text(f"seed = {config.seed}\n")
+    (out_dir / "config.toml").write_text(
+        f"seed = {config.seed}\nablations = {json.dumps(config.ablations)}\n")
     with open(out_dir / "train_calls.txt", "a") as calls:
         calls.write(f"resume={resume}\n")
     base = {"dqn": 100, "kfdqn": 180}.get(config.algo, 50) + config.seed
@@ -196,3 +197,23 @@ def test_same_seeds_same_results_with_one_or_two_workers(finished, tmp_path, rul
     _, two = finished
     one = run_bench(options(tmp_path / "one", workers=1), job_fn=FAKE_JOB, progress=False)
     assert one.results["algorithms"] == two.results["algorithms"]
+
+
+def test_ablations_run_as_their_own_labels_with_a_plot_each(tmp_path, rules):
+    out = tmp_path / "out"
+    outcome = run_bench(options(out, algos=["kfdqn", "dqn"], seeds=1, ablations=True),
+                        job_fn=FAKE_JOB, progress=False)
+    assert sorted(outcome.ran) == sorted(
+        ["kfdqn-seed0", "dqn-seed0", "kfdqn-no-hyas-seed0", "kfdqn-no-hyl-seed0",
+         "kfdqn-no-update-seed0", "kfdqn-no-pretrain-seed0"])
+    stored = json.loads((out / "jobs" / "kfdqn-no-hyl-seed0.json").read_text())
+    assert stored["algo"] == "kfdqn" and stored["ablation"] == "no-hyl"
+    config = (out / "runs" / "kfdqn-no-hyl-seed0" / "config.toml").read_text()
+    assert 'ablations = ["no-hyl"]' in config     # what train() was given
+    assert "ablations = []" in (out / "runs" / "kfdqn-seed0" / "config.toml").read_text()
+    results = json.loads((out / "results.json").read_text())
+    assert "kfdqn-no-pretrain" in results["algorithms"]
+    for ablation in ("no-hyas", "no-hyl", "no-update", "no-pretrain"):
+        assert (out / f"ablation_{ablation}.png").read_bytes()[:4] == b"\x89PNG"
+    # the tables list each ablation as its own row
+    assert "kfdqn-no-hyas | 1 |" in (out / "results.md").read_text()
