@@ -72,7 +72,8 @@ class RobotEnvConfig:
     a wall, m: twice CTH plus 0.5 m, so every passage is wide enough to drive through."""
     max_steps: int = 300
     """Step limit; reaching it truncates the episode (truncated=True, not terminated).
-    About 3x the steps of the longest straight drive (7.5 m at 0.1 m per step)."""
+    About 4x the steps of the longest straight drive (the 5 m x 5 m start/target area's
+    diagonal, 7.1 m, at 0.1 m per step), leaving room for turns and detours."""
 
     # --- reward (paper eq. 35) ---------------------------------------------------------
     rth: float = 0.3
