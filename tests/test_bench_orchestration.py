@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import functools
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -217,3 +220,18 @@ def test_ablations_run_as_their_own_labels_with_a_plot_each(tmp_path, rules):
         assert (out / f"ablation_{ablation}.png").read_bytes()[:4] == b"\x89PNG"
     # the tables list each ablation as its own row
     assert "kfdqn-no-hyas | 1 |" in (out / "results.md").read_text()
+
+
+def test_one_bench_at_a_time_per_out_dir(finished):
+    out, _ = finished
+    (out / ".bench.lock").write_text(str(os.getpid()))    # a live bench holds it
+    try:
+        with pytest.raises(UsageError, match="another bench .* is running"):
+            run_bench(options(out), job_fn=FAKE_JOB, progress=False)
+    finally:
+        (out / ".bench.lock").unlink()
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    (out / ".bench.lock").write_text(str(gone.pid))       # left by a killed bench
+    outcome = run_bench(options(out), job_fn=FAKE_JOB, progress=False)
+    assert len(outcome.skipped) == 4 and not (out / ".bench.lock").exists()

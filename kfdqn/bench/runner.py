@@ -3,6 +3,8 @@ progress display, then collect figures and write the report."""
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -61,9 +63,16 @@ def run_bench(options: BenchOptions, *, job_fn: JobFunction = execute_job,
                      test_episodes=options.test_episodes, rules_path=options.rules_path,
                      ablations=options.ablations, overrides=options.overrides)
     _check_before_running(options.env_id, jobs)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with _exclusive(out_dir):
+        return _run_locked(options, jobs, job_fn, progress, started)
+
+
+def _run_locked(options: BenchOptions, jobs: list[RunJob], job_fn: JobFunction,
+                progress: bool, started: float) -> BenchOutcome:
+    out_dir = Path(options.out_dir)
     todo = [job for job in jobs if run_state(job) != "done"]
     skipped = [job.name for job in jobs if run_state(job) == "done"]
-    out_dir.mkdir(parents=True, exist_ok=True)
 
     display = _Progress(len(jobs), len(skipped), enabled=progress)
     with display:
@@ -100,6 +109,52 @@ def run_bench(options: BenchOptions, *, job_fn: JobFunction = execute_job,
                                  aggregated=aggregated, plot_paths=plot_paths,
                                  wall_time=time.perf_counter() - started)
     return BenchOutcome(results_data, skipped, [r.job.name for r in results], failed)
+
+
+LOCK_FILE = ".bench.lock"
+
+
+@contextlib.contextmanager
+def _exclusive(out_dir: Path):
+    """One bench per OUT at a time: two would train the same runs into the same dirs.
+    A lock left by a killed bench (its pid is gone) is taken over."""
+    lock = out_dir / LOCK_FILE
+    for _ in range(2):
+        try:
+            handle = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            owner = _lock_owner(lock)
+            if owner is not None and _alive(owner):
+                raise UsageError(f"another bench (pid {owner}) is running in {out_dir}",
+                                 hint="wait for it, or use another --out") from None
+            lock.unlink(missing_ok=True)
+            continue
+        with os.fdopen(handle, "w") as stream:
+            stream.write(str(os.getpid()))
+        break
+    else:
+        raise UsageError(f"cannot lock {out_dir}", hint=f"remove {lock} if no bench runs")
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _lock_owner(lock: Path) -> int | None:
+    try:
+        return int(lock.read_text().strip())
+    except (OSError, ValueError):
+        return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _check_before_running(env_id: str, jobs: Sequence[RunJob]) -> None:
