@@ -109,7 +109,7 @@ def test_learned_memberships_export_to_the_learned_scores(tmp_path, capfd):
 def test_a_checkpoint_in_the_middle_of_a_run(run, capfd):
     run_dir, _, root = run
     code, mid, err = _export(capfd, run_dir, "--checkpoint", root / "mid.pt")
-    assert code == 0 and "episode 3" in err
+    assert code == 0 and "after 3 episodes" in err
     _, last, _ = _export(capfd, run_dir)
     assert mid != last
     # the 3-episode run that the resumed run continued wrote the same learned.kfr

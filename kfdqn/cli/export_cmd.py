@@ -46,6 +46,7 @@ def register(app: typer.Typer) -> None:
         from kfdqn.export.diff import diff_trees, render_text
         from kfdqn.export.files import backup_path, write_atomic
         from kfdqn.export.run_dir import read_text_exact
+        from kfdqn.training.run import LEARNED_NAME
 
         if out is not None and in_place:
             raise UsageError("--out and --in-place exclude each other",
@@ -60,9 +61,9 @@ def register(app: typer.Typer) -> None:
                 raise UsageError(f"{run_dir} does not record the rule file it was started from",
                                  hint="write the export with --out FILE")
             current = read_text_exact(destination)
-            learned_file = run_dir / "learned.kfr"
-            earlier = learned_file.read_bytes().decode("utf-8", "replace") \
-                if learned_file.is_file() else None
+            # The file as the run started from it, or as the run last exported it.
+            learned_file = run_dir / LEARNED_NAME
+            earlier = read_text_exact(learned_file) if learned_file.is_file() else None
             if current not in (run.rules_text, earlier):
                 raise KfdqnError(f"{destination} has changed since the run started; "
                                  "refusing to overwrite it",
@@ -76,13 +77,10 @@ def register(app: typer.Typer) -> None:
         for note in result.notes:
             sys.stderr.write(f"note: {note}\n")
         if diff:
-            from kfdqn.dsl import loads
-            from kfdqn.dsl.source import strip_bom
-
-            original = loads(strip_bom(run.rules_text), str(run.rules_path))
-            sys.stderr.write(render_text(diff_trees(original, result.tree,
+            sys.stderr.write(render_text(diff_trees(result.source_tree, result.tree,
                                                     str(run.rules_path), "exported")))
-        where = f"episode {run.episode}" if run.episode is not None else str(run.checkpoint)
+        where = (f"the checkpoint after {run.episode} episodes" if run.episode is not None
+                 else str(run.checkpoint))
         counts = (f"{result.changed_consequents} consequent(s) changed, "
                   f"{result.added_consequents} added, {result.changed_sets} set(s) moved")
         if destination is None:

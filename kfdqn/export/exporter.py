@@ -39,6 +39,8 @@ class ExportResult:
     """The exported file's text (with the original's BOM, line ends and comments)."""
     tree: ast.KnowledgeFile
     """The exported text, parsed."""
+    source_tree: ast.KnowledgeFile
+    """The original text, parsed."""
     notes: list[str] = field(default_factory=list)
     """Learned values the file could not hold, and new lint warnings; for stderr."""
     changed_consequents: int = 0
@@ -112,7 +114,7 @@ def export_text(
     for code, message in sorted(_warnings(diagnostics) - _warnings(before)):
         notes.append(f"the exported file has a new lint warning {code}: {message}")
     return ExportResult(
-        bom + out, exported, notes,
+        bom + out, exported, tree, notes,
         plan.changed_consequents, plan.added_consequents, plan.changed_sets,
     )
 
