@@ -138,6 +138,9 @@ def test_bench_runs_every_job_and_reports_over_seeds(finished):
     # the bench's own --set reached the config of every run
     stored = json.loads((out / "jobs" / "dqn-seed1.json").read_text())
     assert stored["overrides"] == ["batch_size=16"] and stored["seed"] == 1
+    # CartPole success is return 200: kfdqn seed 0 reaches it from episode 7 on
+    run = next(r for r in results["runs"] if r["name"] == "kfdqn-seed0")
+    assert run["success_per_block"] == [5 / 12]
     markdown = (out / "results.md").read_text()
     assert "| kfdqn | 2 |" in markdown and "python" in markdown and "torch" in markdown
     assert "env steps/s" in markdown

@@ -9,6 +9,7 @@ from typing import Any
 
 from kfdqn.bench.plan import RunJob
 from kfdqn.bench.worker import METRICS_FILE, SUMMARY_FILE, TEST_FILE, read_json
+from kfdqn.metrics.episodes import success_rate_per_block
 from kfdqn.metrics.log import has_success_signal, load_metrics
 from kfdqn.metrics.presets import MetricSpec
 from kfdqn.metrics.summary import evaluation_figures, over_seeds, training_figures
@@ -25,6 +26,8 @@ class RunRecord:
     figures: dict[str, Any] = field(default_factory=dict)
     test_episodes: list[dict[str, Any]] = field(default_factory=list)
     error: str | None = None
+    success_per_block: list[float] | None = None
+    """Success rate of each block of `window` training episodes (Fig. 26's data)."""
 
 
 def episodes_of_test(result: dict[str, Any]) -> list[dict[str, Any]]:
@@ -59,8 +62,11 @@ def collect_run(job: RunJob, spec: MetricSpec, error: str | None = None) -> RunR
                 # evaluate() knew success per episode but did not list it
                 figures["test_success_rate"] = float(result["success_rate"])
     status = "done" if (run_dir / TEST_FILE).exists() else ("failed" if error else "unfinished")
+    blocks = None
+    if log and (has_success_signal(log) or spec.success_return is not None):
+        blocks = success_rate_per_block(log, spec.window, spec.success_return)
     return RunRecord(job, status, log=log, figures=figures, test_episodes=episodes,
-                     error=error)
+                     error=error, success_per_block=blocks)
 
 
 def group_by_label(records: Sequence[RunRecord]) -> dict[str, list[RunRecord]]:

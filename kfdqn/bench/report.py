@@ -242,7 +242,8 @@ def write_results(out_dir: Path, *, settings: dict[str, Any], spec: MetricSpec,
 def _run_entry(record: RunRecord) -> dict[str, Any]:
     return {"name": record.job.name, "label": record.job.label, "seed": record.job.seed,
             "test_seed": record.job.test_seed, "run_dir": record.job.run_dir,
-            "status": record.status, "error": record.error, "figures": record.figures}
+            "status": record.status, "error": record.error, "figures": record.figures,
+            "success_per_block": record.success_per_block}
 
 
 def _json_safe(value: Any) -> Any:
