@@ -4,14 +4,17 @@
 
 Cases:
 - `rules/cartpole.kfr` (16 rules), target: well under 1 s;
-- a generated 10,000-rule file (5 inputs × 7 sets, 10,000 distinct conditions of five
-  conditions each, 3 actions, comments), target: under 2 s.
+- a generated 10,000-rule file shaped like the CartPole rules (4 inputs × 11 gaussian
+  sets, 10,000 distinct rules of four conditions each, 3 actions, a comment every 100
+  rules; one file per seed), target: under 2 s.
 
 Each case runs the installed console script when there is one beside this Python
 (`bin/kfdqn`), else `python -c 'from kfdqn.cli.app import run; run()'`, `--repeats`
 times from a temporary working directory; the file reports the median, min and max,
 the Python / Lark versions, the machine's CPU count, and whether torch was imported by
-lint (it must not be). Timings on a shared machine vary: read the spread, not just the median.
+lint (it must not be). It also records the lint process's CPU time (user + system) and
+the machine's load average: on a shared, busy machine the wall-clock time is mostly
+waiting for a CPU, so read the CPU figures and the load alongside it.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import json
 import os
 import platform
 import random
+import resource
 import statistics
 import subprocess
 import sys
@@ -30,21 +34,22 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SET_NAMES = ["nl", "nm", "ns", "ze", "ps", "pm", "pl"]
+N_INPUTS = 4  # rules shaped like the shipped CartPole ones: one condition per input
+SET_NAMES = [f"s{k}" for k in range(11)]  # 11**4 = 14,641 distinct conditions
 
 
 def big_rule_file(n_rules: int = 10_000, seed: int = 0) -> str:
     """A valid file of `n_rules` rules with distinct conditions (deterministic)."""
     rng = random.Random(seed)
     lines = ["# A generated file for the lint speed benchmark.", "knowledge big", ""]
-    for i in range(5):
-        lines.append(f"input x{i} = obs[{i}] in [-3.0, 3.0] {{")
+    for i in range(N_INPUTS):
+        lines.append(f"input x{i} = obs[{i}] in [-5.0, 5.0] {{")
         for k, name in enumerate(SET_NAMES):
-            lines.append(f"    {name} = gaussian({-3.0 + k:.1f}, 0.6)")
+            lines.append(f"    {name} = gaussian({-5.0 + k:.1f}, 0.6)")
         lines += ["}", ""]
     lines += ["action a0 = 0", "action a1 = 1", "action a2 = 2", ""]
     lines += ["output {", "    small = 0.0", "    large = 1.0", "    default small", "}", ""]
-    combos = list(itertools.product(range(len(SET_NAMES)), repeat=5))
+    combos = list(itertools.product(range(len(SET_NAMES)), repeat=N_INPUTS))
     rng.shuffle(combos)
     for r, combo in enumerate(combos[:n_rules]):
         if r % 100 == 0:
@@ -67,10 +72,14 @@ def time_lint(path: Path, repeats: int, cwd: Path) -> dict:
     env = dict(os.environ)
     env.setdefault("PYTHONPATH", str(ROOT))
     times = []
+    cpu = []
     for _ in range(repeats):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         done = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)
         times.append(time.perf_counter() - start)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
         if done.returncode not in (0, 1):
             raise SystemExit(f"lint failed ({done.returncode}): {done.stderr[-2000:]}")
     return {
@@ -80,6 +89,11 @@ def time_lint(path: Path, repeats: int, cwd: Path) -> dict:
         "min_s": round(min(times), 4),
         "max_s": round(max(times), 4),
         "runs_s": [round(t, 4) for t in times],
+        # CPU time (user + system) of the lint process: what the work costs, apart
+        # from waiting for a CPU on a busy machine
+        "cpu_median_s": round(statistics.median(cpu), 4),
+        "cpu_min_s": round(min(cpu), 4),
+        "cpu_max_s": round(max(cpu), 4),
     }
 
 
@@ -103,6 +117,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--rules", type=int, default=10_000)
     parser.add_argument(
+        "--seeds", type=int, nargs="+", default=[0, 1, 2], help="one generated file per seed"
+    )
+    parser.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "lint_speed.json"
     )
     args = parser.parse_args()
@@ -110,20 +127,35 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         cwd = Path(tmp)
-        big = cwd / "big.kfr"
-        big.write_text(big_rule_file(args.rules), encoding="utf-8")
         # One untimed run first: it fills the per-user grammar cache a real user has.
-        subprocess.run(
-            lint_command() + [str(ROOT / "rules" / "cartpole.kfr")],
-            cwd=cwd,
-            capture_output=True,
-            env={**os.environ, "PYTHONPATH": str(ROOT)},
-        )
+        warm = lint_command() + [str(ROOT / "rules" / "cartpole.kfr")]
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        subprocess.run(warm, cwd=cwd, capture_output=True, env=env)
+        load_before = os.getloadavg()
+        generated = {}
+        for seed in args.seeds:
+            big = cwd / f"big_{seed}.kfr"
+            big.write_text(big_rule_file(args.rules, seed), encoding="utf-8")
+            generated[f"seed_{seed}"] = {
+                **time_lint(big, args.repeats, cwd),
+                "bytes": big.stat().st_size,
+            }
+        medians = [g["median_s"] for g in generated.values()]
+        cpu_medians = [g["cpu_median_s"] for g in generated.values()]
         results = {
             "cartpole": time_lint(ROOT / "rules" / "cartpole.kfr", args.repeats, cwd),
-            f"generated_{args.rules}_rules": time_lint(big, args.repeats, cwd),
-            "big_file_bytes": big.stat().st_size,
+            f"generated_{args.rules}_rules": {
+                "seeds": args.seeds,
+                "median_of_medians_s": round(statistics.median(medians), 4),
+                "cpu_median_of_medians_s": round(statistics.median(cpu_medians), 4),
+                "per_seed": generated,
+            },
+            "repeats": args.repeats,
             "torch_imported_by_lint": torch_imported_by_lint(cwd),
+            "load_average_1min_before_after": [
+                round(load_before[0], 2),
+                round(os.getloadavg()[0], 2),
+            ],
             "python": platform.python_version(),
             "lark": lark.__version__,
             "cpus": os.cpu_count(),
