@@ -110,3 +110,18 @@ def test_importing_registry_and_lookup_does_not_import_pybullet():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_envs_command_lists_the_project_envs(capsys):
+    import json
+
+    from kfdqn.cli.app import main
+
+    assert main(["envs", "--json", "--gymnasium"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert [e["id"] for e in payload["project"]] == list(PROJECT_ENVS)
+    assert payload["project"][0]["actions"] == ["turn_left", "turn_right", "forward"]
+    assert "CartPole-v1" in payload["gymnasium"]
+    assert main(["envs"]) == 0
+    text = capsys.readouterr().out
+    assert "robot-goal" in text and "robot-obstacle" in text and "CartPole-v1" not in text
