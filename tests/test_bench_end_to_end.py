@@ -115,6 +115,14 @@ def test_bad_input_exits_1_without_a_traceback(tmp_path, capsys):
     assert main(["bench", "--env", "CartPole-v0", "--algos", "dqn,dqq", "--out",
                  str(tmp_path / "o")]) == 2
     assert "unknown algorithm 'dqq'" in capsys.readouterr().err
+    # rules that do not fit the env: one diagnostic with file:line:col, before any run
+    bad = tmp_path / "bad.kfr"
+    bad.write_text(RULES.read_text().replace("= obs[3]", "= obs[9]"))
+    assert main(["bench", "--env", "CartPole-v0", "--rules", str(bad), "--algos", "kfdqn",
+                 "--out", str(tmp_path / "o2")]) == 1
+    err = capsys.readouterr().err
+    assert f"{bad}:" in err and "Traceback" not in err
+    assert not (tmp_path / "o2" / "runs").exists()
 
 
 TIMING = ("wall_time", "env_steps_per_s", "seconds_to_success_rate")

@@ -159,10 +159,20 @@ def _alive(pid: int) -> bool:
 
 def _check_before_running(env_id: str, jobs: Sequence[RunJob]) -> None:
     """Fail on bad input once, before any worker starts, rather than once per run: an
-    unknown env, a bad --set, a run dir of another bench."""
+    unknown env, rules with errors or that do not fit the env, a bad --set, a run dir
+    of another bench."""
     from kfdqn.envs.lookup import make_env
 
-    make_env(env_id).close()
+    env = make_env(env_id)
+    try:
+        rules = next((job.rules_path for job in jobs if job.rules_path), None)
+        if rules is not None:
+            from kfdqn.dsl import load_file
+            from kfdqn.dsl.binding import spaces_of
+
+            load_file(Path(rules), spaces_of(env))
+    finally:
+        env.close()
     for job in jobs:
         check_identity(job)
         if job.algo != KNOWLEDGE:
