@@ -336,3 +336,15 @@ def test_dead_region_check_python_and_numpy_paths_agree():
     fast = coverage._best_numpy(tree, used, points, conditions, or_max=True)
     assert len(slow) == len(fast) == coverage.SAMPLES
     assert max(abs(a - b) for a, b in zip(slow, fast, strict=True)) < 1e-9
+
+
+def test_huge_integers_are_diagnostics():
+    for text in ("action a = " + "1" * 5000, "input x = obs[" + "9" * 20 + "] in [0, 1] {}"):
+        tree, found = parse(text)
+        assert tree is None and [d.code for d in found] == ["KFR006"]
+    assert "KFR006" not in codes(sub("push_right = 1", "push_right = 123456789"))
+
+
+def test_an_unknown_name_is_reported_once_per_rule():
+    text = BASE + "rule c: IF angel IS left AND angel IS right THEN push_left IS large\n"
+    assert [d.code for d in diags(text)].count("KFR101") == 1

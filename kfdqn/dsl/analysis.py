@@ -417,9 +417,13 @@ class _Checker:
         for k, rule in enumerate(rules):
             if rule.name is not None:
                 self.reserved(rule.name, "a rule")
+            reported: set[tuple[str, str]] = set()  # one message per unknown name per rule
             for atom in _atoms(rule.antecedent):
                 inp = inputs.get(atom.input.text)
                 if inp is None:
+                    if ("input", atom.input.text) in reported:
+                        continue
+                    reported.add(("input", atom.input.text))
                     self.add(
                         "KFR101",
                         f"unknown input '{atom.input.text}'",
@@ -429,7 +433,8 @@ class _Checker:
                     continue
                 used_sets[inp.name.text].add(atom.set.text)
                 set_names = sets_of[inp.name.text]
-                if atom.set.text not in set_names:
+                if atom.set.text not in set_names and ("set", atom.set.text) not in reported:
+                    reported.add(("set", atom.set.text))
                     self.add(
                         "KFR102",
                         f"input '{inp.name.text}' has no set '{atom.set.text}'",

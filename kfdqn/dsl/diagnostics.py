@@ -28,7 +28,7 @@ CODES: dict[str, tuple[Severity, str]] = {
     "KFR003": ("error", "malformed number"),
     "KFR004": ("error", "expression nested too deeply"),
     "KFR005": ("error", "the file is not UTF-8 text"),
-    "KFR006": ("error", "an integer is required here"),
+    "KFR006": ("error", "an integer (of at most 9 digits) is required here"),
     "KFR007": ("error", "unknown membership function"),
     # ---- names
     "KFR101": ("error", "unknown input"),

@@ -229,6 +229,10 @@ class _Builder:
 
     def _int(self, tok: Any, what: str) -> int:
         text = str(tok)
+        if _INT_RE.match(text) and len(text.lstrip("+-")) > 9:
+            self._error("KFR006", f"{what} {text[:20]}… is too large", _tok_span(tok),
+                        "indices have at most 9 digits")  # fmt: skip
+            return 0
         if not _INT_RE.match(text):
             if _NUMBER_RE.match(text):
                 self._error("KFR006", f"{what} must be an integer, not '{text}'", _tok_span(tok))
