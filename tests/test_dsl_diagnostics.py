@@ -348,3 +348,13 @@ def test_huge_integers_are_diagnostics():
 def test_an_unknown_name_is_reported_once_per_rule():
     text = BASE + "rule c: IF angel IS left AND angel IS right THEN push_left IS large\n"
     assert [d.code for d in diags(text)].count("KFR101") == 1
+
+
+def test_a_comment_can_allow_warnings_but_not_errors():
+    warned = BASE + "rule c: IF angle IS left THEN push_left IS large\n"  # KFR205
+    assert "KFR205" in codes(warned)
+    assert "KFR205" not in codes("# kfr: allow KFR205\n" + warned)
+    assert "KFR205" in codes("# kfr: allow KFR204\n" + warned)  # only the codes named
+    broken = sub("IF angle IS left", "IF angel IS left")
+    assert "KFR101" in codes("# kfr: allow KFR101 KFR202\n" + broken)
+    assert "KFR202" not in codes("# kfr: allow KFR101 KFR202\n" + broken)

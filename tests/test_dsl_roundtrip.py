@@ -197,7 +197,7 @@ SEEDS = [p.read_text(encoding="utf-8") for p in SHIPPED] + [
 PIECES = [
     "IF", "THEN", "AND", "OR", "NOT", "IS", "very", "(", ")", "{", "}", "[", "]", "=", ",",
     ":", "@", "#", "\n", " ", "1.5e", "-", "obs[", "gaussian(", "rule", "x", "0", "\x00",
-    "\ufeff", "\r\n", "é", "WITH", "default",
+    "\ufeff", "\r\n", "é", "WITH", "default", "9" * 5000, "1e999", "NOT (" * 120,
 ]  # fmt: skip
 
 

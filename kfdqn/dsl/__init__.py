@@ -11,6 +11,7 @@ errors; check the diagnostics), and None on a syntax error.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from kfdqn.dsl.ast import KnowledgeFile
@@ -56,7 +57,24 @@ def parse(
     finally:
         if gc_was_enabled:
             gc.enable()
+    allowed = allowed_warnings(text)
+    if allowed:
+        diagnostics = [d for d in diagnostics if d.is_error or d.code not in allowed]
     return tree, sorted(diagnostics, key=sort_key)
+
+
+_ALLOW_RE = re.compile(r"#\s*kfr:\s*allow\b([^\r\n]*)", re.IGNORECASE)
+_CODE_RE = re.compile(r"KFR\d{3}", re.IGNORECASE)
+
+
+def allowed_warnings(text: str) -> set[str]:
+    """Warning codes a file switches off with a comment `# kfr: allow KFR207 KFR208`
+    (anywhere in the file, for the whole file). Errors cannot be switched off."""
+    if "kfr:" not in text.lower():
+        return set()
+    return {
+        code.upper() for m in _ALLOW_RE.finditer(text) for code in _CODE_RE.findall(m.group(1))
+    }
 
 
 def loads(text: str, filename: str = "<string>", spaces: EnvSpaces | None = None) -> KnowledgeFile:
