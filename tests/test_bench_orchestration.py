@@ -72,10 +72,14 @@ def options(out, **changes):
     return BenchOptions(**values)
 
 
+SHIPPED_RULES = Path(__file__).resolve().parents[1] / "rules" / "cartpole.kfr"
+
+
 @pytest.fixture
 def rules(tmp_path):
+    """The shipped CartPole rules (the bench checks them; the fake trainer ignores them)."""
     path = tmp_path / "rules.kfr"
-    path.write_text("# stands in for the rules; the fake trainer does not read them\n")
+    path.write_text(SHIPPED_RULES.read_text())
     return path
 
 
@@ -83,7 +87,7 @@ def rules(tmp_path):
 def finished(tmp_path_factory):
     """One finished 2 × 2 bench, shared by the tests that only read it or rerun it."""
     root = tmp_path_factory.mktemp("bench")
-    (root / "rules.kfr").write_text("# rules\n")
+    (root / "rules.kfr").write_text(SHIPPED_RULES.read_text())
     out = root / "out"
     outcome = run_bench(options(out), job_fn=FAKE_JOB, progress=False)
     return out, outcome
@@ -194,7 +198,7 @@ def test_a_run_dir_of_another_bench_is_refused(finished, tmp_path):
     with pytest.raises(UsageError, match="different bench .*episodes"):
         run_bench(options(out, episodes=EPISODES + 1), job_fn=FAKE_JOB, progress=False)
     edited = tmp_path / "edited.kfr"
-    edited.write_text("# edited rules\n")
+    edited.write_text(SHIPPED_RULES.read_text() + "# edited\n")
     with pytest.raises(UsageError, match="rules_sha256"):
         run_bench(options(out, rules_path=edited), job_fn=FAKE_JOB, progress=False)
 
@@ -238,3 +242,15 @@ def test_one_bench_at_a_time_per_out_dir(finished):
     (out / ".bench.lock").write_text(str(gone.pid))       # left by a killed bench
     outcome = run_bench(options(out), job_fn=FAKE_JOB, progress=False)
     assert len(outcome.skipped) == 4 and not (out / ".bench.lock").exists()
+
+
+def test_a_run_that_cannot_be_read_is_reported_not_fatal(tmp_path, rules):
+    out = tmp_path / "out"
+    run_bench(options(out, algos=["dqn"]), job_fn=FAKE_JOB, progress=False)
+    with open(out / "runs" / "dqn-seed1" / "metrics.jsonl", "a") as log:
+        log.write("garbage\n{}\n")
+    outcome = run_bench(options(out, algos=["dqn"]), job_fn=FAKE_JOB, progress=False)
+    runs = {r["name"]: r for r in outcome.results["runs"]}
+    assert runs["dqn-seed1"]["status"] == "failed"
+    assert "metrics.jsonl:13:" in runs["dqn-seed1"]["error"]
+    assert outcome.results["algorithms"]["dqn"]["seeds"] == [0]

@@ -9,6 +9,7 @@ from typing import Any
 
 from kfdqn.bench.plan import RunJob
 from kfdqn.bench.worker import METRICS_FILE, SUMMARY_FILE, TEST_FILE, read_json
+from kfdqn.errors import KfdqnError
 from kfdqn.metrics.episodes import success_rate_per_block
 from kfdqn.metrics.log import has_success_signal, load_metrics
 from kfdqn.metrics.presets import MetricSpec
@@ -47,6 +48,16 @@ def episodes_of_test(result: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def collect_run(job: RunJob, spec: MetricSpec, error: str | None = None) -> RunRecord:
+    """The run's figures; a run whose files cannot be read is reported as failed with
+    the reason (one bad run dir must not sink the report of the others)."""
+    try:
+        return _collect_run(job, spec, error)
+    except (KfdqnError, OSError, ValueError) as problem:
+        reason = problem.message if isinstance(problem, KfdqnError) else str(problem)
+        return RunRecord(job, "failed", error=f"cannot read the run: {reason}")
+
+
+def _collect_run(job: RunJob, spec: MetricSpec, error: str | None) -> RunRecord:
     run_dir = Path(job.run_dir)
     if not (run_dir / SUMMARY_FILE).exists():
         return RunRecord(job, "failed" if error else "unfinished", error=error)
