@@ -54,7 +54,8 @@ def register(app: typer.Typer) -> None:
         backend: Annotated[str, typer.Option("--backend", help="local or ray.")] = "local",
         address: Annotated[str | None, typer.Option(
             "--address", help="Ray cluster address (default: a local Ray).")] = None,
-        out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("bench"),
+        out: Annotated[Path | None, typer.Option(
+            "--out", help="Output directory (default: runs/bench-<env>).")] = None,
         set_values: Annotated[list[str] | None, typer.Option(
             "--set", help="Config key=value for every run (repeatable).")] = None,
         quiet: Annotated[bool, typer.Option("--quiet", help="No progress display.")] = False,
@@ -64,6 +65,9 @@ def register(app: typer.Typer) -> None:
         from kfdqn.bench.runner import BenchOptions, run_bench
 
         names = parse_algos(algos)
+        if out is None:
+            safe_env = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in env)
+            out = Path("runs") / f"bench-{safe_env}"
         if rules is None and (ablations or any(n in NEEDS_RULES for n in names)):
             rules = _default_rules(env)
             if rules is not None:
