@@ -9,7 +9,8 @@ printing is idempotent and `loads(dumps(tree)) == tree`:
 - blocks indent by four spaces; within a block the `=` signs line up and trailing
   comments start in one column;
 - a rule sits on one line when that fits in 100 columns; otherwise its IF, THEN and
-  WITH parts each get a line, indented by four spaces;
+  WITH parts each get a line, indented by four spaces, and an IF part still too wide
+  has its top-level AND / OR operands shared out evenly over the fewest lines;
 - numbers keep the author's spelling (`1e-3` stays `1e-3`); numbers made in code are
   written with Python's shortest round-tripping repr;
 - keywords are written in the contract's case: declarations in lower case, rule
