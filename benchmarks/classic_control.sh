@@ -6,6 +6,9 @@
 #   benchmarks/classic_control.sh            # both envs
 #   SEEDS=2 EPISODES=30 OUT_ROOT=/tmp/smoke benchmarks/classic_control.sh CartPole-v0  # smoke
 #
+# The paper's CartPole figures also show REINFORCE and Actor-Critic; add them with
+#   ALGOS=kfdqn,dqn,double-dqn,dueling-dqn,reinforce,actor-critic,knowledge
+#
 # Results: benchmarks/results/<env>/results.md, results.json and PNG figures; then
 # `benchmarks/make_results.py` writes benchmarks/RESULTS.md beside the paper's numbers.
 # Rerunning the same command resumes: finished runs are skipped, unfinished ones
