@@ -78,7 +78,9 @@ def test_rerun_resumes_only_the_unfinished_run(bench, capsys):
             if p.parent != lost}
     capsys.readouterr()
     assert main(bench_args(out)) == 0
-    assert "1 runs ran, 5 already finished" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "1 runs ran, 5 already finished" in err
+    assert "6/6 done, 0 running, 0 left" in err          # the progress display
     assert all(p.stat().st_mtime_ns == mtime for p, mtime in kept.items())
     after = json.loads((out / "results.json").read_text())
     timing = ("wall_time", "env_steps_per_s", "seconds_to_success_rate")
