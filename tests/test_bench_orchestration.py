@@ -56,9 +56,10 @@ def fake_train(config, rules_path, out_dir, resume=False, progress=True):
 
 
 def fake_evaluate(run_dir, episodes, seed):
-    value = 150.0 + seed % 7
-    return {"episodes": [{"return": value, "length": int(value), "success": None}
-                         for _ in range(episodes)]}
+    """kfdqn returns 151 in every test episode, the others 150 + i in episode i."""
+    kfdqn = Path(run_dir).name.startswith("kfdqn")
+    values = [151.0 if kfdqn else 150.0 + i for i in range(episodes)]
+    return {"returns": values, "success_rate": None}
 
 
 FAKE_JOB = functools.partial(execute_job, train_fn=fake_train, evaluate_fn=fake_evaluate)
@@ -138,7 +139,11 @@ def test_bench_runs_every_job_and_reports_over_seeds(finished):
     assert kfdqn["seeds"] == [0, 1]
     # kfdqn seed s returns 180+s+3e capped at 200: seed 0 sums to 2,323, seed 1 to 2,330.
     assert kfdqn["figures"]["total_return"]["median"] == pytest.approx((2323 + 2330) / 2)
-    assert kfdqn["figures"]["test_mean_return"]["min"] == 150.0 + TEST_SEED_OFFSET % 7
+    assert kfdqn["figures"]["test_mean_return"]["min"] == 151.0
+    # paired test episodes: kfdqn's 151 beats dqn's 150, 151, 152 once in three
+    assert results["algorithms"]["dqn"]["figures"]["test_share_kfdqn_higher"]["median"] \
+        == pytest.approx(1 / 3)
+    assert "test_share_kfdqn_higher" not in kfdqn["figures"]
     # the bench's own --set reached the config of every run
     stored = json.loads((out / "jobs" / "dqn-seed1.json").read_text())
     assert stored["overrides"] == ["batch_size=16"] and stored["seed"] == 1

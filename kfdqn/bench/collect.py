@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from kfdqn.bench.plan import RunJob
 from kfdqn.bench.worker import METRICS_FILE, SUMMARY_FILE, TEST_FILE, read_json
 from kfdqn.errors import KfdqnError
@@ -88,6 +90,30 @@ def group_by_label(records: Sequence[RunRecord]) -> dict[str, list[RunRecord]]:
     for runs in groups.values():
         runs.sort(key=lambda r: r.job.seed)
     return groups
+
+
+PAIRED_KEY = "test_share_kfdqn_higher"
+
+
+def add_paired_test_figures(groups: dict[str, list[RunRecord]]) -> None:
+    """Paper Fig. 23(b): on the same test episodes, the share where KFDQN's return is
+    higher than this algorithm's. Runs of one seed test on the same env seed, and
+    evaluate() resets once with it and runs on, so episode i starts from the same state
+    for every trained algorithm of that seed (the rules alone play other seeds, so
+    `knowledge` is not paired)."""
+    reference = {r.job.seed: r for r in groups.get("kfdqn", []) if r.test_episodes}
+    for label, runs in groups.items():
+        if label == "kfdqn":
+            continue
+        for record in runs:
+            ours = reference.get(record.job.seed)
+            if record.job.algo == "knowledge" or ours is None or not record.test_episodes:
+                continue
+            if len(ours.test_episodes) != len(record.test_episodes):
+                continue
+            kfdqn_N = np.asarray([e["return"] for e in ours.test_episodes], dtype=float)
+            other_N = np.asarray([e["return"] for e in record.test_episodes], dtype=float)
+            record.figures[PAIRED_KEY] = float((kfdqn_N > other_N).mean())
 
 
 def aggregate_groups(groups: dict[str, list[RunRecord]]) -> dict[str, dict[str, Any]]:

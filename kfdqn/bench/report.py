@@ -36,6 +36,7 @@ TEST_COLUMNS: dict[str, tuple[str, str]] = {
     "test_mean_return": ("mean return", "num"),
     "test_success_rate": ("success rate", "share"),
     "test_mean_success_return": ("mean return of successes", "num"),
+    "test_share_kfdqn_higher": ("KFDQN higher on the same episode", "share"),
 }
 THROUGHPUT_COLUMNS: dict[str, tuple[str, str]] = {
     "wall_time": ("wall time per run", "s"),

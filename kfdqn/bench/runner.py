@@ -12,7 +12,12 @@ from pathlib import Path
 from typing import Any
 
 from kfdqn.bench.backends import JobFunction, JobResult, run_local, run_ray
-from kfdqn.bench.collect import aggregate_groups, collect_run, group_by_label
+from kfdqn.bench.collect import (
+    add_paired_test_figures,
+    aggregate_groups,
+    collect_run,
+    group_by_label,
+)
 from kfdqn.bench.plan import KNOWLEDGE, TEST_SEED_OFFSET, RunJob, plan_jobs
 from kfdqn.bench.report import write_plots, write_results
 from kfdqn.bench.worker import build_config, check_identity, execute_job, run_state
@@ -93,6 +98,7 @@ def _run_locked(options: BenchOptions, jobs: list[RunJob], job_fn: JobFunction,
     spec = spec_for(options.env_id)
     records = [collect_run(job, spec, errors.get(job.name)) for job in jobs]
     groups = group_by_label(records)
+    add_paired_test_figures(groups)
     aggregated = aggregate_groups(groups)
     plot_paths = write_plots(out_dir, groups, spec, options.env_id)
     settings = {
