@@ -98,9 +98,10 @@ PAIRED_KEY = "test_share_kfdqn_higher"
 def add_paired_test_figures(groups: dict[str, list[RunRecord]]) -> None:
     """Paper Fig. 23(b): on the same test episodes, the share where KFDQN's return is
     higher than this algorithm's. Runs of one seed test on the same env seed, and
-    evaluate() resets once with it and runs on, so episode i starts from the same state
-    for every trained algorithm of that seed (the rules alone play other seeds, so
-    `knowledge` is not paired)."""
+    evaluate() resets once with it and runs on, so where only resets draw random
+    numbers (CartPole, MountainCar) episode i starts from the same state for every
+    trained algorithm of that seed. The rules alone play other seeds, so `knowledge`
+    is not paired."""
     reference = {r.job.seed: r for r in groups.get("kfdqn", []) if r.test_episodes}
     for label, runs in groups.items():
         if label == "kfdqn":
