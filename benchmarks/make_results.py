@@ -67,7 +67,8 @@ PAPER: dict[str, list[PaperFigure]] = {
         PaperFigure("normalised_ma_variance", "variance of the normalised 50-episode "
                     "average", "num", False,
                     {"kfdqn": 0.0489, "double-dqn": 0.059, "dueling-dqn": 0.0805},
-                    "paper 5.3.3"),
+                    "paper 5.3.3; a run that never reaches the flag has a flat curve and "
+                    "variance 0, so read it beside the success rate"),
         PaperFigure("success_rate", "training success rate", "share", True,
                     {"kfdqn": 0.99, "double-dqn": 0.78, "dueling-dqn": 0.70},
                     "paper 5.3.3, Fig. 20"),
@@ -88,6 +89,9 @@ PAPER: dict[str, list[PaperFigure]] = {
                     True, {"kfdqn": -110.512, "double-dqn": -132.984,
                            "dueling-dqn": -146.958},
                     "paper 5.4, Fig. 23(c); baselines in the order the text lists them"),
+        PaperFigure("test_share_kfdqn_higher", "test: share of the same episodes where "
+                    "KFDQN's return is higher than this algorithm's", "share", True,
+                    {"double-dqn": 0.81, "dueling-dqn": 0.99}, "paper 5.4, Fig. 23(b)"),
     ],
     "robot-goal": [
         PaperFigure("seconds_to_success_rate", "seconds until 75 % success", "s", False,
@@ -118,7 +122,11 @@ def fmt(value: float | None, kind: str) -> str:
         return f"{value:,.0f}" if float(value).is_integer() else f"{value:,.1f}"
     if kind == "s":
         return f"{value:,.0f} s"
-    return f"{value:.4g}"
+    return f"{value:.5g}"
+
+
+MISSING = object()
+"""A run whose results hold no such figure (not measured), unlike None (never reached)."""
 
 
 def per_seed(results: dict, label: str, key: str) -> list[float | None]:
@@ -127,7 +135,10 @@ def per_seed(results: dict, label: str, key: str) -> list[float | None]:
         if run["label"] != label or not run["figures"]:
             continue
         figures = run["figures"]
-        values.append(DERIVED[key](figures) if key in DERIVED else figures.get(key))
+        if key in DERIVED:
+            values.append(DERIVED[key](figures))
+        else:
+            values.append(figures.get(key, MISSING))
     return values
 
 
@@ -174,6 +185,9 @@ def env_section(env_id: str, results: dict | None, figure_path: str | None,
             if label not in figure.paper and label != "knowledge":
                 continue
             values = per_seed(results, label, figure.key)
+            if all(x is MISSING for x in values):
+                continue
+            values = [None if x is MISSING else x for x in values]
             present = [x for x in values if x is not None]
             paper = figure.paper.get(label)
             if present:
