@@ -38,10 +38,13 @@ class PaperFigure:
     note: str = ""
 
 
+MISSING = object()
+"""A run whose results hold no such figure (not measured), unlike None (never reached)."""
+
 DERIVED = {
     # CartPole: share of episodes with return >= 100 = bands 100-199 plus =200.
     "share >= 100": lambda f: (f["band 100–199"] + f["band =200"])
-    if "band 100–199" in f and "band =200" in f else None,
+    if "band 100–199" in f and "band =200" in f else MISSING,
 }
 
 PAPER: dict[str, list[PaperFigure]] = {
@@ -125,10 +128,6 @@ def fmt(value: float | None, kind: str) -> str:
     return f"{value:.5g}"
 
 
-MISSING = object()
-"""A run whose results hold no such figure (not measured), unlike None (never reached)."""
-
-
 def per_seed(results: dict, label: str, key: str) -> list[float | None]:
     values = []
     for run in results["runs"]:
@@ -180,6 +179,7 @@ def env_section(env_id: str, results: dict | None, figure_path: str | None,
         "|---|---|---|---|---|",
     ]
     labels = sorted(results["algorithms"], key=label_order)
+    shown: list[PaperFigure] = []
     for figure in PAPER.get(env_id, []):
         for label in labels:
             if label not in figure.paper and label != "knowledge":
@@ -188,6 +188,8 @@ def env_section(env_id: str, results: dict | None, figure_path: str | None,
             if all(x is MISSING for x in values):
                 continue
             values = [None if x is MISSING else x for x in values]
+            if figure not in shown:
+                shown.append(figure)
             present = [x for x in values if x is not None]
             paper = figure.paper.get(label)
             if present:
@@ -200,7 +202,7 @@ def env_section(env_id: str, results: dict | None, figure_path: str | None,
                 judged = "**worse**" if values and paper is not None else ""
             lines.append(f"| {figure.title} | {label} | {fmt(paper, figure.kind)} | {ours} "
                          f"| {judged} |")
-    notes = [f"- {f.title}: {f.note}" for f in PAPER.get(env_id, []) if f.note]
+    notes = [f"- {f.title}: {f.note}" for f in shown if f.note]
     if notes:
         lines += ["", "Where the paper's numbers come from:", *notes]
     lines += ["", "Throughput (per run, median over seeds):", "",

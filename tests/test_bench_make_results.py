@@ -1,0 +1,55 @@
+"""benchmarks/make_results.py puts the paper's numbers beside a bench's, says "worse"
+where ours is worse, and invents nothing for envs that were not run."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "make_results.py"
+
+
+def load_script():
+    spec = importlib.util.spec_from_file_location("make_results", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module      # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def run(label, seed, **figures):
+    return {"name": f"{label}-seed{seed}", "label": label, "seed": seed, "figures": figures}
+
+
+def test_cartpole_rows_verdicts_and_missing_envs(tmp_path):
+    results = {
+        "settings": {"command": "kfdqn bench --env CartPole-v0 ...", "seeds": 3,
+                     "episodes": 500, "test_episodes": 500},
+        "versions": {"python": "3.11", "torch": "2.13"},
+        "machine": {"cpu_model": "test cpu", "processor": "x", "cpu_count": 2},
+        "algorithms": {"kfdqn": {"figures": {}}, "dqn": {"figures": {}}},
+        "runs": [
+            # MAD 0.4, 0.5, 30: median 0.5, within 5 % of the paper's 0.4813
+            run("kfdqn", 0, mad=0.4, share_at_max_return=0.5),
+            run("kfdqn", 1, mad=0.5, share_at_max_return=0.6),
+            run("kfdqn", 2, mad=30.0, share_at_max_return=0.7),
+            run("dqn", 0, test_mean_return=150.0),
+        ],
+    }
+    (tmp_path / "CartPole-v0").mkdir()
+    (tmp_path / "CartPole-v0" / "results.json").write_text(json.dumps(results))
+    out = tmp_path / "RESULTS.md"
+    assert load_script().main(["--results", str(tmp_path), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert ("| MAD of the 50-episode average vs 200 | kfdqn | 0.4813 | 0.5 [0.45–15.25] "
+            "(3/3) | ≈ |") in text
+    # share at 200: median 60 % against the paper's 87 %
+    assert "| share of training episodes at 200 | kfdqn | 87% | 60% [55%–65%] (3/3) | **worse** |" \
+        in text
+    assert "| test mean return | dqn | 200 | 150 [150–150] (1/1) | **worse** |" in text
+    # figures no run measured are not shown as numbers
+    assert "share of training episodes ≥ 100" not in text
+    assert "## MountainCar-v0\n\nNot run yet: `benchmarks/classic_control.sh MountainCar-v0`." \
+        in text
