@@ -5,7 +5,9 @@ Each algorithm runs the real agent code (act + store + one update per step at ba
 (updates are running the whole time; KFDQN in its stage 2, HYAS + HYL + knowledge
 update), single thread, in this one process. The two algorithms alternate in chunks of
 500 steps so that a machine shared with other work slows both alike. Several seeds;
-the median and spread are printed (and written as JSON with --out).
+the median and spread are printed (and written as JSON with --out), both per wall
+second and per CPU second of this process (the CPU figure is the steadier one on a
+busy machine).
 
     .venv/bin/python benchmarks/throughput.py --env CartPole-v0 --rules rules/cartpole.kfr
 """
@@ -57,12 +59,12 @@ class Runner:
         self.obs = None
         self.run(config.learning_starts)  # fill the buffer: every later step updates
 
-    def run(self, n_steps: int) -> float:
-        """Step `n_steps` env steps; return the seconds it took."""
+    def run(self, n_steps: int) -> tuple[float, float]:
+        """Step `n_steps` env steps; return the (wall, process CPU) seconds it took."""
         from kfdqn.training.loop import episode_seed
 
         agent, env = self.agent, self.env
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         for _ in range(n_steps):
             if self.obs is None:
                 agent.begin_episode(self.episode)
@@ -78,7 +80,7 @@ class Runner:
                 agent.end_episode()
                 self.episode += 1
                 self.obs = None
-        return time.perf_counter() - start
+        return time.perf_counter() - start, time.process_time() - start_cpu
 
 
 def main() -> int:
@@ -92,35 +94,49 @@ def main() -> int:
     import torch
 
     results: dict[str, list[float]] = {"dqn": [], "kfdqn": []}
+    cpu_results: dict[str, list[float]] = {"dqn": [], "kfdqn": []}
     ratios: list[float] = []
+    cpu_ratios: list[float] = []
     chunk = 500
     for seed in range(args.seeds):
         runners = {algo: Runner(algo, args.env, args.rules, seed) for algo in results}
-        seconds = dict.fromkeys(results, 0.0)
+        wall = dict.fromkeys(results, 0.0)
+        cpu = dict.fromkeys(results, 0.0)
         for _ in range(max(1, args.steps // chunk)):
             # Alternate short chunks so that changing machine load hits both alike.
             for algo, runner in runners.items():
-                seconds[algo] += runner.run(chunk)
+                w, c = runner.run(chunk)
+                wall[algo] += w
+                cpu[algo] += c
         steps = chunk * max(1, args.steps // chunk)
         for algo in results:
-            results[algo].append(steps / seconds[algo])
+            results[algo].append(steps / wall[algo])
+            cpu_results[algo].append(steps / cpu[algo])
         ratios.append(results["kfdqn"][-1] / results["dqn"][-1])
-    table = {
-        algo: {"median": statistics.median(v), "min": min(v), "max": max(v), "runs": v}
-        for algo, v in results.items()
-    }
+        cpu_ratios.append(cpu_results["kfdqn"][-1] / cpu_results["dqn"][-1])
+    def spread(values: list[float]) -> dict:
+        return {"median": statistics.median(values), "min": min(values), "max": max(values),
+                "runs": values}
+
+    table = {algo: spread(v) for algo, v in results.items()}
+    cpu_table = {algo: spread(v) for algo, v in cpu_results.items()}
     ratio = statistics.median(ratios)
+    cpu_ratio = statistics.median(cpu_ratios)
     report = {
         "env": args.env, "rules": str(args.rules), "steps_per_run": args.steps,
         "seeds": list(range(args.seeds)), "steps_per_second": table,
-        "kfdqn_over_dqn": ratio, "kfdqn_over_dqn_per_seed": ratios, "torch": torch.__version__,
+        "kfdqn_over_dqn": ratio, "kfdqn_over_dqn_per_seed": ratios,
+        "steps_per_cpu_second": cpu_table, "kfdqn_over_dqn_cpu": cpu_ratio,
+        "kfdqn_over_dqn_cpu_per_seed": cpu_ratios, "torch": torch.__version__,
         "python": platform.python_version(), "machine": platform.machine(),
     }
     for algo, row in table.items():
-        print(f"{algo:6s} median {row['median']:7.0f} steps/s  (min {row['min']:.0f}, "
-              f"max {row['max']:.0f}, {args.seeds} seeds x {args.steps} steps)")
-    print(f"KFDQN / DQN = {ratio:.2f} (median over seeds; per seed "
-          + ", ".join(f"{r:.2f}" for r in ratios) + ")")
+        c = cpu_table[algo]
+        print(f"{algo:6s} median {row['median']:7.0f} steps/s wall (min {row['min']:.0f}, "
+              f"max {row['max']:.0f});  {c['median']:7.0f} steps per CPU-second "
+              f"(min {c['min']:.0f}, max {c['max']:.0f});  {args.seeds} seeds x {args.steps}")
+    print(f"KFDQN / DQN = {ratio:.2f} wall, {cpu_ratio:.2f} CPU (median over seeds; "
+          "per seed wall " + ", ".join(f"{r:.2f}" for r in ratios) + ")")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(report, indent=2) + "\n")

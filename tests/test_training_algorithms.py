@@ -47,18 +47,20 @@ def records(run_dir: Path) -> list[dict]:
 
 @pytest.mark.parametrize("algo", ALGORITHMS)
 def test_each_algorithm_trains_a_few_hundred_steps(algo, tmp_path):
-    config = small_config(algo)
+    # An untrained baseline drops the pole in ~10 steps; the knowledge holds it.
+    config = small_config(algo, episodes=8 if algo == "kfdqn" else 30)
     summary = train(config, RULES if algo == "kfdqn" else None, tmp_path / "run", progress=False)
     log = records(tmp_path / "run")
     assert [r["episode"] for r in log] == list(range(config.episodes))
     assert all(set(r) == KEYS for r in log)
     assert log[-1]["env_steps"] == sum(r["length"] for r in log) == summary["env_steps"]
-    assert summary["env_steps"] >= 150
+    assert summary["env_steps"] >= 200
     losses = [r["loss"] for r in log if r["loss"] is not None]
     assert losses and all(math.isfinite(v) for v in losses)
     assert all(r["success"] is None for r in log)  # CartPole defines no success
     if algo == "kfdqn":
         assert [r["stage"] for r in log] == ["guided"] * 3 + ["hybrid"] * 5
+        assert all(r["loss"] is not None for r in log[2:])
         assert all(r["m"] is None for r in log[:3])
         assert [r["m"] for r in log[3:]] == pytest.approx(
             [0.35 + 0.6 * math.exp(-i) for i in range(5)])

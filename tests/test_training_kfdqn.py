@@ -136,21 +136,19 @@ def test_no_hyas_ablation_acts_epsilon_greedy_on_q_in_stage_2():
     assert [agent.act(o) for o in obs] == greedy
 
 
-def test_closed_form_knowledge_gradient_equals_autograd():
+def test_cached_zeta_gives_the_learner_modules_own_logits_and_gradient():
     agent, _ = make_agent()
     assert agent.cache_firing
     obs = random_obs(60, seed=4)
     for i in range(59):
         agent.observe(obs[i], i % 2, 1.0, obs[i + 1], False, False)
     batch = agent.buffer.sample(np.random.default_rng(2))
-    loss = agent._knowledge_gradient(batch).detach()
-    grad = agent.learner.theta.grad.clone()
-    theta = agent.learner.theta.detach().clone().requires_grad_(True)
-    logits = agent.learner.zeta(batch["obs"]) @ theta.T
-    expected = F.cross_entropy(agent.score_scale * logits, batch["action"])
-    expected.backward()
-    assert float(loss) == pytest.approx(float(expected.detach()), rel=1e-5)
-    assert torch.allclose(grad, theta.grad, atol=1e-6)
+    fast = F.cross_entropy(agent._learner_logits(batch), batch["action"])
+    (fast_grad,) = torch.autograd.grad(fast, agent.learner.theta)
+    full = F.cross_entropy(agent.score_scale * agent.learner(batch["obs"]), batch["action"])
+    (full_grad,) = torch.autograd.grad(full, agent.learner.theta)
+    assert float(fast) == pytest.approx(float(full), rel=1e-5)
+    assert torch.allclose(fast_grad, full_grad, atol=1e-6)
 
 
 def _drive_episode(agent, episode: int, obs: np.ndarray) -> None:
@@ -190,3 +188,18 @@ def test_random_knowledge_init_leaves_the_guide_as_written():
     written = compile_knowledge(load_file(RULES), n_actions=2, obs_dim=4).theta.detach()
     assert torch.equal(agent.guide.theta.detach(), written)
     assert not torch.equal(agent.learner.theta.detach(), written)
+
+
+def test_cached_knowledge_actions_follow_the_guide_after_every_sync():
+    agent, _ = make_agent(guided_episodes=1, knowledge_sync=1, knowledge_learning_rate=0.2)
+    assert agent.cache_firing
+    for episode in range(3):
+        _drive_episode(agent, episode, random_obs(40, seed=10 + episode))
+        with torch.no_grad():
+            obs = torch.from_numpy(agent.buffer.column("obs"))
+            next_obs = torch.from_numpy(agent.buffer.column("next_obs"))
+            af = agent.buffer.column("af")
+            assert af[:, 0].tolist() == agent.guide.greedy_action(obs).tolist()
+            assert af[:, 1].tolist() == agent.guide.greedy_action(next_obs).tolist()
+    assert not torch.equal(agent.guide.theta.detach(),
+                           compile_knowledge(load_file(RULES), 2, obs_dim=4).theta.detach())

@@ -24,7 +24,7 @@ class Agent:
         # Python float conversion (a sync point) on every update.
         self._loss_sum = torch.zeros(())
         self._loss_count = 0
-        self._knowledge_loss_sum = torch.zeros(())
+        self._knowledge_loss_sum: float | torch.Tensor = 0.0
         self._knowledge_loss_count = 0
 
     # -- the loop's interface -------------------------------------------------
@@ -52,6 +52,14 @@ class Agent:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         raise NotImplementedError
 
+    acting_modules: tuple[str, ...] = ()
+    """The modules `greedy_action` uses; `load_acting_state` restores only these."""
+
+    def load_acting_state(self, state: dict[str, Any]) -> None:
+        """Restore only what acting needs (for `kfdqn eval`): no optimiser, no buffer."""
+        for name in self.acting_modules:
+            getattr(self, name).load_state_dict(state[name])
+
     # -- helpers ----------------------------------------------------------------
     def _take_loss(self) -> float | None:
         if self._loss_count == 0:
@@ -65,7 +73,7 @@ class Agent:
         if self._knowledge_loss_count == 0:
             return None
         value = float(self._knowledge_loss_sum) / self._knowledge_loss_count
-        self._knowledge_loss_sum.zero_()
+        self._knowledge_loss_sum = 0.0
         self._knowledge_loss_count = 0
         return value
 

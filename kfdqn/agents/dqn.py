@@ -24,6 +24,7 @@ class DQNAgent(Agent):
     `dueling=True`: the Q-network has a value/advantage head."""
 
     stage_name = "train"
+    acting_modules = ("q_net",)
 
     def __init__(self, obs_dim: int, n_actions: int, config: TrainConfig,
                  rng: np.random.Generator, double: bool = False, dueling: bool = False,

@@ -12,11 +12,16 @@ Exactly as /shared/design/kfdqn-algorithm.md states:
   buffer's action (eq. 13); every `knowledge_sync` episodes θ ← θ⁻;
 * ω⁻ ← ω every `target_update_interval` updates.
 
-Speed: the knowledge's scores are linear in θ, kf(s) = θ·ζ(s), and the normalised rule
-firing ζ(s) depends only on the (fixed) memberships. So ζ is computed once per env step
-(for s'; it is the next step's s) and kept in the replay buffer next to s and s';
-a batch's a_f(s') and kf_θ⁻(s) are then one small matmul each. With learned memberships
-(ζ changes) the module is evaluated in full instead.
+Speed: with fixed memberships the normalised rule firing ζ(s) never changes and the
+guide's θ changes only at a sync. So ζ is computed once per env step (for s'; it is the
+next step's s), and the replay buffer keeps, per transition, ζ(s) and the knowledge's
+actions (a_f(s), a_f(s')) under the current θ, recomputed for the whole buffer at each
+sync. An update then needs no knowledge evaluation for a_f, and the knowledge step
+(eq. 13) is a cross-entropy on ζ(s)·θ⁻ᵀ, back-propagated in the Q-loss's backward pass
+and stepped by the same Adam (the losses share no parameter, so this equals two
+separate optimisers). This is the same computation as
+evaluating the modules on every batch; with learned memberships (ζ changes) the
+modules are evaluated in full instead.
 
 The knowledge's softmax is softmax(score_scale · scores), as `FuzzyKnowledge.probs`;
 a_f = argmax of the scores (softmax with a positive scale keeps the argmax; ties go to
@@ -59,14 +64,25 @@ def hyas_action(p: float, e: float, guided: bool, af: int,
     return int(np.argmax(h1 * knowledge_probs_A + h2 * q_probs_A))
 
 
-def softmax_np(x_A: np.ndarray) -> np.ndarray:
-    z_A = np.exp(x_A - x_A.max())
-    return z_A / z_A.sum()
+def hybrid_action(scores_A: np.ndarray, q_A: np.ndarray, score_scale: float, h1: float,
+                  h2: float) -> int:
+    """Eq. 16 for one state: argmax(h1·softmax(score_scale·kf) + h2·softmax(Q)), ties to
+    the lowest index. Plain Python: for a handful of actions it beats array calls."""
+    k_A = [score_scale * v for v in scores_A.tolist()]
+    q = q_A.tolist()
+    k_top, q_top = max(k_A), max(q)
+    k_exp = [math.exp(v - k_top) for v in k_A]
+    q_exp = [math.exp(v - q_top) for v in q]
+    k_weight, q_weight = h1 / sum(k_exp), h2 / sum(q_exp)
+    mixed = [k_weight * a + q_weight * b for a, b in zip(k_exp, q_exp, strict=True)]
+    return mixed.index(max(mixed))
 
 
 class KFDQNAgent(DQNAgent):
     """The KFDQN learner. `knowledge` is the compiled rules (a FuzzyKnowledge); the agent
     keeps it as the guiding module θ and makes the learning copy θ⁻ from it."""
+
+    acting_modules = ("q_net", "guide")
 
     def __init__(self, obs_dim: int, n_actions: int, config: TrainConfig,
                  rng: np.random.Generator, knowledge: torch.nn.Module) -> None:
@@ -91,15 +107,15 @@ class KFDQNAgent(DQNAgent):
                 theta.copy_(low + (high - low) * torch.rand(theta.shape, generator=generator))
         self.n_rules = int(self.guide.theta.shape[1])
         self.cache_firing = (not config.learn_memberships) and _firing_matches(self.guide, obs_dim)
-        extra = {"firing_pair": 2 * self.n_rules} if self.cache_firing else None
+        extra = ({"zeta": self.n_rules, "af": (2, np.int64)} if self.cache_firing else None)
         super().__init__(obs_dim, n_actions, config, rng, buffer_extra_dims=extra)
         self.stage = "guided"
         self.m = config.m_start
-        self._firing_obs: np.ndarray | None = None
-        self._firing_R: np.ndarray | None = None
+        # One-slot cache: (observation array, ζ(obs), kf_θ(obs)).
+        self._slot: tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None] = (
+            None, None, None)
         # A numpy view of θ: `load_state_dict` copies into θ in place, so it stays valid.
         self._theta_np = self.guide.theta.detach().numpy()
-        self._minus_one_B1 = torch.full((config.batch_size, 1), -1.0)
 
     def _make_optimizer(self) -> torch.optim.Optimizer:
         # One Adam with a group per module: Adam is per-parameter, so this is the same
@@ -128,8 +144,7 @@ class KFDQNAgent(DQNAgent):
 
     def end_episode(self) -> dict[str, Any]:
         if self.update_knowledge and (self.episode + 1) % self.config.knowledge_sync == 0:
-            # Through state_dict so the module refreshes its derived constants.
-            self.guide.load_state_dict(self.learner.state_dict())
+            self.sync_knowledge()
         return {
             "stage": self.stage,
             "loss": self._take_loss(),
@@ -137,22 +152,39 @@ class KFDQNAgent(DQNAgent):
             "m": self.m if self.stage == "hybrid" else None,
         }
 
+    def sync_knowledge(self) -> None:
+        """θ ← θ⁻ (through state_dict, so the module refreshes its derived constants),
+        then bring every cached a_f up to date with the new θ."""
+        self.guide.load_state_dict(self.learner.state_dict())
+        self._theta_np = self.guide.theta.detach().numpy()
+        self._slot = (None, None, None)
+        if self.cache_firing and self.buffer.size:
+            with torch.no_grad():
+                theta_T = self.guide.theta.T
+                af_N2 = self.buffer.column("af")
+                zeta_NR = torch.from_numpy(self.buffer.column("zeta"))
+                next_obs_ND = torch.from_numpy(self.buffer.column("next_obs"))
+                af_N2[:, 0] = (zeta_NR @ theta_T).argmax(dim=1).numpy()
+                af_N2[:, 1] = (self.guide.zeta(next_obs_ND) @ theta_T).argmax(dim=1).numpy()
+
     # -- knowledge evaluation ---------------------------------------------------------
-    def _firing_of(self, obs: np.ndarray) -> np.ndarray:
-        """ζ(obs) for one observation. One slot of cache keyed by the array's identity:
-        the s' of a step is the s of the next (the loop owns these arrays and never
-        mutates them), so ζ is computed once per env step."""
-        if obs is self._firing_obs and self._firing_R is not None:
-            return self._firing_R
+    def _knowledge_of(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(ζ(obs), kf_θ(obs)) for one observation, as numpy. One slot of cache keyed by
+        the array's identity: the s' of a step is the s of the next (the loop owns
+        these arrays and never mutates them), so ζ is computed once per env step."""
+        cached_obs, zeta_R, scores_A = self._slot
+        if obs is cached_obs and zeta_R is not None and scores_A is not None:
+            return zeta_R, scores_A
         with torch.no_grad():
-            firing_R = self.guide.zeta(obs_tensor(obs))[0].numpy().copy()
-        self._firing_obs, self._firing_R = obs, firing_R
-        return firing_R
+            zeta_R = self.guide.zeta(obs_tensor(obs))[0].numpy().copy()
+        scores_A = self._theta_np @ zeta_R
+        self._slot = (obs, zeta_R, scores_A)
+        return zeta_R, scores_A
 
     def _guide_scores_A(self, obs: np.ndarray) -> np.ndarray:
         """kf_θ(obs) for one observation, as numpy (single-row work is cheaper there)."""
         if self.cache_firing:
-            return self._theta_np @ self._firing_of(obs)
+            return self._knowledge_of(obs)[1]
         with torch.no_grad():
             return self.guide(obs_tensor(obs))[0].numpy()
 
@@ -167,11 +199,10 @@ class KFDQNAgent(DQNAgent):
         p = self.rng.random()
         scores_A = self._guide_scores_A(obs)
         af = int(scores_A.argmax())
-        if p < self.config.hyas_eps or self.stage == "guided":
+        if p < self.config.hyas_eps or self.stage == "guided":  # Algorithm 1, lines 1–5
             return af
-        return hyas_action(p, self.config.hyas_eps, False, af,
-                           softmax_np(self.score_scale * scores_A),
-                           softmax_np(self._q_values_A(obs)), self.config.h1, self.config.h2)
+        return hybrid_action(scores_A, self._q_values_A(obs), self.score_scale,  # line 7
+                             self.config.h1, self.config.h2)
 
     def greedy_action(self, obs: np.ndarray, policy: str = "agent") -> int:
         """`agent`: the hybrid action without HYAS's e-branch (argmax Q under no-hyas);
@@ -181,75 +212,56 @@ class KFDQNAgent(DQNAgent):
         q_A = self._q_values_A(obs)
         if policy == "q" or not self.use_hyas:
             return int(q_A.argmax())
-        knowledge_probs_A = softmax_np(self.score_scale * self._guide_scores_A(obs))
-        return int((self.config.h1 * knowledge_probs_A + self.config.h2 * softmax_np(q_A)).argmax())
+        return hybrid_action(self._guide_scores_A(obs), q_A, self.score_scale, self.config.h1,
+                             self.config.h2)
 
     # -- learning ---------------------------------------------------------------------------
     def _extra_columns(self, obs: np.ndarray, next_obs: np.ndarray) -> dict[str, np.ndarray]:
         if not self.cache_firing:
             return {}
-        return {"firing_pair": np.concatenate((self._firing_of(obs), self._firing_of(next_obs)))}
+        zeta_R, scores_A = self._knowledge_of(obs)
+        next_scores_A = self._knowledge_of(next_obs)[1]
+        return {"zeta": zeta_R, "af": (int(scores_A.argmax()), int(next_scores_A.argmax()))}
 
-    def _guide_scores(self, batch: dict[str, torch.Tensor], which: str) -> torch.Tensor:
+    def _knowledge_actions(self, batch: dict[str, torch.Tensor], which: str) -> torch.Tensor:
+        """a_f of the batch's s (`which="obs"`) or s' (`"next_obs"`) under the guide's θ."""
         if self.cache_firing:
-            pair_B2R = batch["firing_pair"]
-            zeta_BR = pair_B2R[:, : self.n_rules] if which == "obs" else pair_B2R[:, self.n_rules:]
-            return zeta_BR @ self.guide.theta.T
-        return self.guide(batch[which])
-
-    def _learner_scores(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        if self.cache_firing:
-            return batch["firing_pair"][:, : self.n_rules] @ self.learner.theta.T
-        return self.learner(batch["obs"])
+            return batch["af"][:, 0 if which == "obs" else 1]
+        with torch.no_grad():
+            return self.guide(batch[which]).argmax(dim=1)
 
     def update(self) -> None:
         batch = self.buffer.sample(self.rng)
         q_loss = self.q_loss(batch)
-        knowledge_loss = self._step(q_loss, self._knowledge_gradient if self.update_knowledge
-                                    else None, batch)
+        if self.update_knowledge:
+            # Eq. 13 on θ⁻ in the same backward pass (the two losses share no parameter,
+            # so this is exactly two separate gradient steps).
+            knowledge_loss = F.cross_entropy(self._learner_logits(batch), batch["action"])
+            self._step(q_loss + knowledge_loss)
+            self._knowledge_loss_sum += knowledge_loss.detach()
+            self._knowledge_loss_count += 1
+        else:
+            self._step(q_loss)
         self._loss_sum += q_loss.detach()
         self._loss_count += 1
-        if knowledge_loss is not None:
-            self._knowledge_loss_sum += knowledge_loss
-            self._knowledge_loss_count += 1
 
-    def _knowledge_gradient(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Eq. 13: set θ⁻'s gradient of the cross-entropy between
-        softmax(score_scale · kf_θ⁻(s)) and the buffer's actions; return the loss.
-
-        With cached ζ the gradient is written in closed form, no autograd graph:
-        ∂L/∂θ = score_scale / B · (softmax − onehot(a))ᵀ ζ."""
-        scale = self.score_scale
-        action_B = batch["action"]
-        if not self.cache_firing:
-            loss = F.cross_entropy(scale * self.learner(batch["obs"]), action_B)
-            loss.backward()
-            return loss.detach()
-        with torch.no_grad():
-            zeta_BR = batch["firing_pair"][:, : self.n_rules]
-            theta = self.learner.theta
-            logits_BA = torch.mm(zeta_BR, theta.t())
-            if scale != 1.0:
-                logits_BA.mul_(scale)
-            log_probs_BA = torch.log_softmax(logits_BA, dim=1)
-            action_B1 = action_B.view(-1, 1)
-            loss = -log_probs_BA.gather(1, action_B1).mean()
-            grad_BA = log_probs_BA.exp_()
-            grad_BA.scatter_add_(1, action_B1, self._minus_one_B1)
-            theta.grad = torch.mm(grad_BA.t(), zeta_BR).mul_(scale / action_B.shape[0])
-        return loss
+    def _learner_logits(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """score_scale · kf_θ⁻(s) for the batch (from the cached ζ(s) when it is valid)."""
+        if self.cache_firing:
+            logits_BA = torch.mm(batch["zeta"], self.learner.theta.t())
+        else:
+            logits_BA = self.learner(batch["obs"])
+        return logits_BA if self.score_scale == 1.0 else self.score_scale * logits_BA
 
     def q_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         if self.stage == "guided":
-            with torch.no_grad():
-                label_B = self._guide_scores(batch, "obs").argmax(dim=1)
-            return F.cross_entropy(self.q_net(batch["obs"]), label_B)
+            return F.cross_entropy(self.q_net(batch["obs"]), self._knowledge_actions(batch, "obs"))
         if not self.use_hyl:
             return super().q_loss(batch)
         q_pair_2BA = self.q_net(batch["obs_pair"])
         q_BA, q_next_online_BA = q_pair_2BA.split(self.config.batch_size)
         with torch.no_grad():
-            af_next_B = self._guide_scores(batch, "next_obs").argmax(dim=1)
+            af_next_B = self._knowledge_actions(batch, "next_obs")
             target_B = hyl_target(batch["reward"], batch["discount"],
                                   self.target_net(batch["next_obs"]), q_next_online_BA,
                                   af_next_B, self.m)
@@ -263,11 +275,17 @@ class KFDQNAgent(DQNAgent):
         state["learner"] = self.learner.state_dict()
         return state
 
+    def load_acting_state(self, state: dict[str, Any]) -> None:
+        super().load_acting_state(state)
+        self._theta_np = self.guide.theta.detach().numpy()
+        self._slot = (None, None, None)
+
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
         self.guide.load_state_dict(state["guide"])
         self.learner.load_state_dict(state["learner"])
-        self._firing_obs = self._firing_R = None
+        self._theta_np = self.guide.theta.detach().numpy()
+        self._slot = (None, None, None)
 
 
 def _firing_matches(knowledge: torch.nn.Module, obs_dim: int) -> bool:

@@ -59,6 +59,8 @@ class _EpisodeBuffer:
 
 
 class _PolicyAgent(Agent):
+    acting_modules = ("policy",)
+
     def __init__(self, obs_dim: int, n_actions: int, config: TrainConfig,
                  rng: np.random.Generator) -> None:
         super().__init__(rng)

@@ -19,7 +19,7 @@ class ReplayBuffer:
     terminal), γ elsewhere — stored ready-made so a target is one fused op."""
 
     def __init__(self, capacity: int, obs_dim: int, batch_size: int,
-                 extra_dims: dict[str, int] | None = None) -> None:
+                 extra_dims: dict[str, int | tuple[int, type]] | None = None) -> None:
         self.capacity = capacity
         self.batch_size = batch_size
         self.pos = 0
@@ -31,8 +31,9 @@ class ReplayBuffer:
             "reward": np.zeros(capacity, dtype=np.float32),
             "discount": np.zeros(capacity, dtype=np.float32),
         }
-        for name, dim in (extra_dims or {}).items():
-            self._arrays[name] = np.zeros((capacity, dim), dtype=np.float32)
+        for name, spec in (extra_dims or {}).items():
+            dim, dtype = spec if isinstance(spec, tuple) else (spec, np.float32)
+            self._arrays[name] = np.zeros((capacity, dim), dtype=dtype)
         self._views = {name: torch.from_numpy(array) for name, array in self._arrays.items()}
         # `obs` and `next_obs` are gathered into one [2B, D] tensor so a network can
         # evaluate both in a single call; batch["obs"] / batch["next_obs"] are its halves.
@@ -65,6 +66,10 @@ class ReplayBuffer:
         if self.size < self.capacity:
             self.size += 1
 
+    def column(self, name: str) -> np.ndarray:
+        """The stored values of one column (a view: writing to it changes the buffer)."""
+        return self._arrays[name][: self.size]
+
     def sample(self, rng: np.random.Generator) -> dict[str, torch.Tensor]:
         """A uniform batch (with replacement), drawn with `rng`. The returned tensors are
         reused by the next call: read them before sampling again."""
@@ -83,6 +88,9 @@ class ReplayBuffer:
         }
 
     def load_state_dict(self, state: dict) -> None:
+        if set(state["arrays"]) != set(self._arrays):
+            raise ValueError(f"the saved replay buffer holds {sorted(state['arrays'])}, "
+                             f"this agent keeps {sorted(self._arrays)}")
         self.pos = int(state["pos"])
         self.size = int(state["size"])
         for name, tensor in state["arrays"].items():

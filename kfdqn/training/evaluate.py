@@ -30,7 +30,7 @@ def load_agent(run_dir: Path):
 
     from kfdqn.agents import build_agent
     from kfdqn.envs.lookup import make_env
-    from kfdqn.training.checkpoint import load_checkpoint
+    from kfdqn.training.checkpoint import CheckpointError, load_checkpoint
     from kfdqn.training.config import TrainConfig, load_config_file
     from kfdqn.training.run import (
         CHECKPOINT_DIR,
@@ -56,7 +56,12 @@ def load_agent(run_dir: Path):
     torch.set_num_threads(1)
     agent = build_agent(config, obs_dim, n_actions, np.random.default_rng(0), knowledge)
     payload = load_checkpoint(run_dir / CHECKPOINT_DIR)
-    agent.load_state_dict(payload["agent"])
+    try:
+        agent.load_acting_state(payload["agent"])
+    except (KeyError, RuntimeError) as error:
+        raise CheckpointError(f"the checkpoint in {run_dir} does not fit its config: {error}",
+                              hint="the run directory was edited or written by another "
+                                   "kfdqn version") from None
     return config, agent
 
 

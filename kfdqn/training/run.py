@@ -23,6 +23,7 @@ import numpy as np
 from kfdqn.errors import ConfigError, KfdqnError, UsageError
 from kfdqn.training.checkpoint import (
     CHECKPOINT_NAME,
+    CheckpointError,
     atomic_write_bytes,
     atomic_write_text,
     load_checkpoint,
@@ -200,7 +201,12 @@ def train(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: b
         start_episode, env_steps, wall_offset = 0, 0, 0.0
         if resume:
             payload = load_checkpoint(checkpoints)
-            agent.load_state_dict(payload["agent"])
+            try:
+                agent.load_state_dict(payload["agent"])
+            except (KeyError, ValueError, RuntimeError) as error:
+                raise CheckpointError(
+                    f"the checkpoint in {checkpoints} does not fit this run: {error}",
+                    hint="it was written by another kfdqn version; start a new run") from None
             torch.set_rng_state(payload["torch_rng"])
             env_random = getattr(env.unwrapped, "np_random", None)
             if env_random is not None and payload.get("env_np_random") is not None:
