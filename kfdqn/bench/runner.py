@@ -19,6 +19,7 @@ from kfdqn.bench.collect import (
     group_by_label,
 )
 from kfdqn.bench.plan import KNOWLEDGE, TEST_SEED_OFFSET, RunJob, plan_jobs
+from kfdqn.bench.progress import BenchProgress
 from kfdqn.bench.report import write_plots, write_results
 from kfdqn.bench.worker import build_config, check_identity, execute_job, run_state
 from kfdqn.errors import UsageError
@@ -79,7 +80,7 @@ def _run_locked(options: BenchOptions, jobs: list[RunJob], job_fn: JobFunction,
     todo = [job for job in jobs if run_state(job) != "done"]
     skipped = [job.name for job in jobs if run_state(job) == "done"]
 
-    display = _Progress(len(jobs), len(skipped), enabled=progress)
+    display = BenchProgress(len(jobs), len(skipped), enabled=progress)
     with display:
         try:
             if options.backend == "local":
@@ -183,65 +184,3 @@ def _check_before_running(env_id: str, jobs: Sequence[RunJob]) -> None:
         check_identity(job)
         if job.algo != KNOWLEDGE:
             build_config(job)
-
-
-class _Progress:
-    """Runs done / running / left on stderr (rich); silent when disabled."""
-
-    def __init__(self, total: int, already_done: int, enabled: bool) -> None:
-        self.total = total
-        self.done = already_done
-        self.failed = 0
-        self.running: list[str] = []
-        self.enabled = enabled
-        self._progress = None
-        self._task = None
-
-    def __enter__(self) -> _Progress:
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-            self._progress = Progress(
-                TextColumn("[bold]bench[/bold]"), BarColumn(),
-                TextColumn("{task.fields[status]}"), TimeElapsedColumn(),
-                console=Console(stderr=True), transient=False)
-            self._progress.__enter__()
-            self._task = self._progress.add_task("bench", total=self.total,
-                                                 completed=self.done, status="")
-            self._refresh()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        if self._progress is not None:
-            self._refresh()
-            self._progress.__exit__(*exc)
-
-    def started(self, job: RunJob) -> None:
-        self.running.append(job.name)
-        self._refresh()
-
-    def finished(self, result: JobResult) -> None:
-        self.running.remove(result.job.name)
-        self.done += 1
-        if result.error is not None:
-            self.failed += 1
-            if self._progress is not None:
-                self._progress.console.print(
-                    f"[red]run {result.job.name} failed:[/red] {result.error}")
-        self._refresh()
-
-    def note(self, text: str) -> None:
-        if self._progress is not None:
-            self._progress.console.print(text)
-
-    def _refresh(self) -> None:
-        if self._progress is None:
-            return
-        left = self.total - self.done - len(self.running)
-        status = f"{self.done}/{self.total} done, {len(self.running)} running, {left} left"
-        if self.failed:
-            status += f", {self.failed} failed"
-        if self.running:
-            status += f" · {', '.join(self.running[:4])}"
-        self._progress.update(self._task, completed=self.done, status=status)
