@@ -75,7 +75,7 @@ def check_identity(job: RunJob) -> None:
         raise UsageError(
             f"{job.run_dir} holds a run of a different bench (differs in: "
             f"{', '.join(changed)})",
-            hint="use another --out, or delete that run dir to redo it",
+            hint=f"use another --out, or delete {job.run_dir} and {path} to redo that run",
         )
 
 
