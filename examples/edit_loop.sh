@@ -30,10 +30,10 @@ step "3. which rules changed, and how"
 $KFDQN diff "$work/mine.kfr" "$work/learned1.kfr"
 
 step "4. hand-edit one rule: k3_cart_right_moving_right now pushes right"
-# Each rule of cartpole.kfr takes three lines (name, IF ..., THEN ...): replace its THEN line.
-sed -E '/^rule k3_cart_right_moving_right:/{n;n;s/THEN .*/THEN move_right IS large  # hand edit/}' \
+# From the rule's name down to its THEN line: replace what follows THEN.
+sed -E '/^rule k3_cart_right_moving_right:/,/THEN/ s/THEN .*/THEN move_right IS large  # hand edit/' \
     "$work/learned1.kfr" > "$work/edited.kfr"
-grep -n -A2 '^rule k3_cart_right_moving_right:' "$work/edited.kfr" >&2
+grep -n -A3 '^rule k3_cart_right_moving_right:' "$work/edited.kfr" >&2
 
 step "5. train again, starting from the edited file"
 $KFDQN train --rules "$work/edited.kfr" --episodes "$EPISODES" --seed 1 --out "$work/run2" --quiet

@@ -155,7 +155,8 @@ def test_a_hand_edit_survives_training_from_the_edited_file(run, tmp_path, capfd
     run_dir, _, _ = run
     first = (run_dir / "learned.kfr").read_bytes().decode("utf-8")
     lines = first.split("\r\n")
-    at = lines.index("rule k3_cart_right_moving_right:") + 2
+    head = lines.index("rule k3_cart_right_moving_right:")
+    at = next(i for i in range(head, len(lines)) if lines[i].lstrip().startswith("THEN "))
     assert lines[at].startswith("    THEN move_left IS large @ ")
     # the user decides this rule should not push left at all, and says why
     lines[at] = "    THEN move_right IS large  # hand edit: push right here"

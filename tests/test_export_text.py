@@ -90,6 +90,25 @@ def test_shipped_rule_files_export_unchanged():
         assert export_text(text, _module(text, n_actions=None)).text == text
 
 
+def test_the_baseline_is_what_the_compiler_starts_from():
+    """The exporter reads a file's θ without compiling it (fast on big files); it must be
+    the compiler's θ bit for bit, or an untrained export would not be the input."""
+    from kfdqn.export.exporter import file_values
+
+    knowledge = _module(RICH, n_actions=3)
+    with torch.no_grad():
+        knowledge.theta.add_(0.125)
+    exported = export_text(RICH, knowledge).text
+    shipped = [(RULES / n).read_text() for n in ("cartpole.kfr", "mountaincar.kfr")]
+    texts = [RICH, exported, *shipped]
+    for text in texts:
+        tree = loads(text)
+        module = compile_knowledge(tree, n_actions=3, learn_memberships=True)
+        values = file_values(tree, 3, torch.float32)
+        assert values.theta == module.learned_values().theta
+        assert values.memberships == module.learned_values().memberships
+
+
 def test_an_undeclared_action_that_moved_is_noted_not_invented():
     knowledge = _module(RICH, n_actions=3)  # the env has an action the file does not name
     with torch.no_grad():

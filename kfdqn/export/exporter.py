@@ -1,14 +1,19 @@
 """Write a knowledge module's learned values into the text of the file it came from.
 
-`export_text` parses the original text (spans on every node), compiles it once more to
-know what the file itself says (the baseline), patches only the values the module has
-changed, and then checks its own output before anyone writes it: the text must lint
-clean and compile back to the module's values (θ exactly; membership parameters to
-float32 rounding, since some are stored through a softplus).
+`export_text` parses the original text (spans on every node), works out what the file
+itself says (the baseline: θ as `kfdqn.dsl.semantics.initial_theta` gives it in the
+module's float type, each membership set as the compiler stores it), patches only the
+values the module has changed, and then checks its own output before anyone writes it:
+the text must lint clean and read back to the module's values exactly (a membership
+parameter no decimal text reaches exactly may sit within float32 rounding).
+
+The baseline and the check avoid compiling the whole file into a module: for a
+10,000-rule file that is seconds, and the training run exports at every checkpoint.
 """
 
 from __future__ import annotations
 
+import gc
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -52,15 +57,52 @@ class ExportResult:
         return bool(self.changed_consequents or self.added_consequents or self.changed_sets)
 
 
-def _compile_like(tree: ast.KnowledgeFile, knowledge: FuzzyKnowledge) -> FuzzyKnowledge:
-    from kfdqn.fuzzy import compile_knowledge
+@dataclass
+class FileValues:
+    """What a file says, in the shape of `kfdqn.fuzzy.module.LearnedValues`."""
 
-    return compile_knowledge(
-        tree,
-        n_actions=len(knowledge.action_names),
-        learn_memberships=knowledge.learn_memberships,
-        dtype=knowledge.theta.dtype,
-    )
+    theta: dict[tuple[str, str], float]
+    memberships: dict[tuple[str, str], dict[str, float]]
+
+
+def action_names_of(tree: ast.KnowledgeFile, n_actions: int) -> list[str]:
+    """The module's action names: declared names by index, `action_i` for the rest."""
+    names = [f"action_{i}" for i in range(n_actions)]
+    for action in tree.actions:
+        if 0 <= action.index < n_actions:
+            names[action.index] = action.name.text
+    return names
+
+
+def file_values(tree: ast.KnowledgeFile, n_actions: int, dtype) -> FileValues:
+    """θ and the membership parameters a module compiled from `tree` starts from."""
+    import torch
+
+    from kfdqn.dsl.analysis import bind_params
+    from kfdqn.dsl.semantics import initial_theta
+    from kfdqn.export.refine import compiled_params
+
+    names = action_names_of(tree, n_actions)
+    labels = [ast.rule_label(r, k) for k, r in enumerate(tree.rules)]
+    theta_AR = torch.tensor(initial_theta(tree, n_actions), dtype=dtype).tolist()
+    theta = {(names[a], label): theta_AR[a][k]
+             for a in range(n_actions) for k, label in enumerate(labels)}
+    memberships = {
+        (inp.name.text, s.name.text): compiled_params(s.mf.kind, bind_params(s.mf) or {}, dtype)
+        for inp in tree.inputs for s in inp.sets
+    }
+    return FileValues(theta, memberships)
+
+
+def _check_same_file(tree: ast.KnowledgeFile, knowledge: FuzzyKnowledge, filename: str) -> None:
+    labels = [ast.rule_label(r, k) for k, r in enumerate(tree.rules)]
+    sets = [(i.name.text, s.name.text) for i in tree.inputs for s in i.sets]
+    if (labels != knowledge.rule_labels or sets != knowledge.set_names
+            or action_names_of(tree, len(knowledge.action_names)) != knowledge.action_names):
+        raise ExportError(
+            f"the knowledge module was not compiled from {filename}",
+            hint="export a run with the rules.kfr saved in its own run directory",
+        )
 
 
 def _warnings(diagnostics: list[Diagnostic]) -> set[tuple[str, str]]:
@@ -73,6 +115,18 @@ def export_text(
     """The original `source_text` with `knowledge`'s learned values written in. Raises
     DiagnosticsError when the source does not lint clean, ExportError when `knowledge`
     was not compiled from it or the result would not read back faithfully."""
+    # Two parsed trees of a big file are hundreds of thousands of small acyclic objects;
+    # the cyclic collector would only rescan them (the parser pauses it the same way).
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _export_text(source_text, knowledge, filename)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+
+
+def _export_text(source_text: str, knowledge: FuzzyKnowledge, filename: str) -> ExportResult:
     from kfdqn.dsl import parse
     from kfdqn.dsl.diagnostics import has_errors, summary
 
@@ -81,29 +135,27 @@ def export_text(
     tree, before = parse(text, filename)
     if tree is None or has_errors(before):
         raise DiagnosticsError(f"{filename}: {summary(before)}", before, {filename: text})
-    baseline_module = _compile_like(tree, knowledge)
-    if (baseline_module.rule_labels != knowledge.rule_labels
-            or baseline_module.action_names != knowledge.action_names
-            or baseline_module.set_names != knowledge.set_names):
-        raise ExportError(
-            f"the knowledge module was not compiled from {filename}",
-            hint="export a run with the rules.kfr saved in its own run directory",
-        )
+    import torch
+
+    if knowledge.theta.dtype != torch.float32:
+        raise ExportError("the exporter writes float32 knowledge modules (as training makes)")
+    _check_same_file(tree, knowledge, filename)
     learned = knowledge.learned_values()
     values = [*learned.theta.values(),
               *(v for params in learned.memberships.values() for v in params.values())]
     if not all(math.isfinite(v) for v in values):
         raise ExportError("the learned values hold NaN or infinity; nothing to export",
                           hint="export an earlier checkpoint of the run")
-    baseline = baseline_module.learned_values()
+    n_actions, dtype = len(knowledge.action_names), knowledge.theta.dtype
+    baseline = file_values(tree, n_actions, dtype)
     plan = plan_export(tree, text, learned, baseline)
     out, exported, diagnostics = _patched(text, plan, filename)
-    reread = _compile_like(exported, knowledge).learned_values()
-    exact = _exact_membership_texts(exported, reread, learned, knowledge.theta.dtype)
+    reread = file_values(exported, n_actions, dtype)
+    exact = _exact_membership_texts(exported, reread, learned, dtype)
     if exact:
         plan = plan_export(tree, text, learned, baseline, exact)
         out, exported, diagnostics = _patched(text, plan, filename)
-        reread = _compile_like(exported, knowledge).learned_values()
+        reread = file_values(exported, n_actions, dtype)
     if _corner_pattern(exported) != _corner_pattern(tree):
         raise ExportError(
             f"exporting {filename}: a learned triangle/trapezoid corner cannot be written "
