@@ -81,14 +81,22 @@ class RobotEnvConfig:
     cth: float = 0.25
     """CTH, collision threshold, m, compared with the nearest lidar range (measured
     from the centre, so it includes robot_radius: 0.15 m body + 0.10 m margin)."""
-    r_reach: float = 100.0
+    r_reach: float = 10.0
     """r_reach: reward on reaching the target (terminates, success)."""
-    r_collision: float = -100.0
+    r_collision: float = -10.0
     """r_collision: reward when the nearest range falls below CTH (terminates)."""
-    p_r: float = 10.0
-    """p_r: reward per metre of progress towards the target, (d_{t-1} - d_t) * p_r."""
-    r_o: float = -0.1
-    """r_o: reward added on every other step (a small cost of time)."""
+    p_r: float = 1.0
+    """p_r: reward per metre of progress towards the target, (d_{t-1} - d_t) * p_r
+    (+0.1 for a forward step straight at it)."""
+    r_o: float = -0.01
+    """r_o: reward added on every other step (a small cost of time).
+
+    Why this scale (returns of ~10, not ~100): KFDQN's hybrid action mixes softmax(Q)
+    with the knowledge's probabilities, so Q's scale sets how much an early, untrained
+    Q-network overrides the rules. Measured with the trainer
+    (`kfdqn.training.run.train`, robot-goal's default KFDQN config, rules/goal.kfr,
+    seeds 0 and 1, 120 episodes): successes in episodes 40-119 were 71 and 70 of 80 at
+    this scale, 48 and 42 of 80 with every reward constant x10."""
 
     # --- rendering -----------------------------------------------------------------
     render_width: int = 320
