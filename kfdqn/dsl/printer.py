@@ -9,8 +9,7 @@ printing is idempotent and `loads(dumps(tree)) == tree`:
 - blocks indent by four spaces; within a block the `=` signs line up and trailing
   comments start in one column;
 - a rule sits on one line when that fits in 100 columns; otherwise its IF, THEN and
-  WITH parts each get a line, indented by four spaces, and an IF part still too wide
-  has its top-level AND / OR operands shared out evenly over the fewest lines;
+  WITH parts each get a line, indented by four spaces;
 - numbers keep the author's spelling (`1e-3` stays `1e-3`); numbers made in code are
   written with Python's shortest round-tripping repr;
 - keywords are written in the contract's case: declarations in lower case, rule
@@ -147,56 +146,20 @@ def _comment_lines(comments: Sequence[str], indent: str = "") -> list[str]:
     return [indent + c for c in comments]
 
 
-def _operand_texts(a: Antecedent) -> tuple[str, list[str]] | None:
-    """The top-level operands of an AND / OR condition as printed, and the joining word."""
-    if isinstance(a, And):
-        return "AND", [
-            f"({format_antecedent(o)})" if isinstance(o, (And, Or)) else format_antecedent(o)
-            for o in a.operands
-        ]
-    if isinstance(a, Or):
-        return "OR", [
-            f"({format_antecedent(o)})" if isinstance(o, Or) else format_antecedent(o)
-            for o in a.operands
-        ]
-    return None
-
-
-def _wrapped_condition(rule: Rule, indent: str) -> list[str]:
-    """`IF ...` on one line, or, when that is too wide, its top-level operands shared out
-    evenly over the fewest lines that fit; continuation lines start with AND / OR."""
-    line = indent + "IF " + format_antecedent(rule.antecedent)
-    split = _operand_texts(rule.antecedent)
-    if len(line) <= MAX_WIDTH or split is None:
-        return [line]
-    word, operands = split
-    n = len(operands)
-    for k in range(2, n + 1):  # the fewest lines that fit, operands shared out evenly
-        bounds = [round(i * n / k) for i in range(k + 1)]
-        groups = [operands[bounds[i] : bounds[i + 1]] for i in range(k)]
-        lines = [indent + "IF " + f" {word} ".join(groups[0])]
-        lines += [f"{indent}{word} " + f" {word} ".join(g) for g in groups[1:]]
-        if all(len(x) <= MAX_WIDTH for x in lines):
-            return lines
-    return lines
-
-
 def format_rule(rule: Rule) -> list[str]:
     head = f"rule {rule.name.text}:" if rule.name is not None else ""
     condition = "IF " + format_antecedent(rule.antecedent)
     action = "THEN " + " AND ".join(format_consequent(c) for c in rule.consequents)
     weight = f"WITH {format_number(rule.weight)}" if rule.weight is not None else ""
-    one_line = " ".join(p for p in (head, condition, action, weight) if p)
+    parts = [p for p in (condition, action, weight) if p]
+    one_line = " ".join(([head] if head else []) + parts)
     tail = f"  {rule.trailing_comment}" if rule.trailing_comment else ""
     if len(one_line) + len(tail) <= MAX_WIDTH:
         lines = [one_line]
+    elif head:
+        lines = [head] + [INDENT + p for p in parts]
     else:
-        rest = [INDENT + p for p in (action, weight) if p]
-        if head:
-            lines = [head, *_wrapped_condition(rule, INDENT), *rest]
-        else:
-            wrapped = _wrapped_condition(rule, "")
-            lines = [wrapped[0]] + [INDENT + w for w in wrapped[1:]] + rest
+        lines = [parts[0]] + [INDENT + p for p in parts[1:]]
     lines[-1] = _with_comment(lines[-1], rule.trailing_comment)
     return _comment_lines(rule.comments) + lines
 
