@@ -84,10 +84,10 @@ def test_untrained_module_exports_the_input_byte_for_byte(learn, newline, bom):
     assert not result.changed
 
 
-def test_shipped_rule_files_export_unchanged():
-    for name in ("cartpole.kfr", "mountaincar.kfr"):
-        text = (RULES / name).read_bytes().decode("utf-8")
-        assert export_text(text, _module(text, n_actions=None)).text == text
+@pytest.mark.parametrize("path", sorted(RULES.glob("*.kfr")), ids=lambda p: p.name)
+def test_shipped_rule_files_export_unchanged(path):
+    text = path.read_bytes().decode("utf-8")
+    assert export_text(text, _module(text, n_actions=None)).text == text
 
 
 def test_the_baseline_is_what_the_compiler_starts_from():
@@ -109,14 +109,20 @@ def test_the_baseline_is_what_the_compiler_starts_from():
         assert values.memberships == module.learned_values().memberships
 
 
-def test_an_undeclared_action_that_moved_is_noted_not_invented():
+@pytest.mark.parametrize("newline", ["\n", "\r\n"])
+def test_an_undeclared_env_action_that_moved_gets_declared(newline):
+    text = RICH.replace("\n", newline)
     knowledge = _module(RICH, n_actions=3)  # the env has an action the file does not name
     with torch.no_grad():
         knowledge.theta[2, 0] = 0.5
-    result = export_text(RICH, knowledge)
-    assert result.text == RICH
-    assert result.notes == ["rule lean_left: the learned score of undeclared action "
-                            "'action_2' moved to 0.5; declare the action to keep it"]
+    result = export_text(text, knowledge)
+    assert result.declared_actions == 1 and result.added_consequents == 1
+    lines = result.text.split(newline)
+    closing = lines.index("    default weak") + 1  # push_right's term block ends here
+    assert lines[closing:closing + 2] == ["}", "action action_2 = 2"]
+    assert "THEN push_left IS large AND action_2 IS small @ 0.5" in result.text
+    reread = compile_knowledge(result.tree, n_actions=3)
+    assert torch.equal(reread.theta, knowledge.theta)
 
 
 def test_only_the_moved_value_changes():

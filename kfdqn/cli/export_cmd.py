@@ -82,7 +82,9 @@ def register(app: typer.Typer) -> None:
         where = (f"the checkpoint after {run.episode} episodes" if run.episode is not None
                  else str(run.checkpoint))
         counts = (f"{result.changed_consequents} consequent(s) changed, "
-                  f"{result.added_consequents} added, {result.changed_sets} set(s) moved")
+                  f"{result.added_consequents} added, {result.changed_sets} set(s) moved"
+                  + (f", {result.declared_actions} action(s) declared"
+                     if result.declared_actions else ""))
         if destination is None:
             _stdout_exact(result.text)
             sys.stderr.write(f"exported {where}: {counts}\n")

@@ -51,10 +51,13 @@ class ExportResult:
     changed_consequents: int = 0
     added_consequents: int = 0
     changed_sets: int = 0
+    declared_actions: int = 0
+    """Env actions the file did not declare, declared to hold their learned scores."""
 
     @property
     def changed(self) -> bool:
-        return bool(self.changed_consequents or self.added_consequents or self.changed_sets)
+        return bool(self.changed_consequents or self.added_consequents or self.changed_sets
+                    or self.declared_actions)
 
 
 @dataclass
@@ -168,6 +171,7 @@ def _export_text(source_text: str, knowledge: FuzzyKnowledge, filename: str) -> 
     return ExportResult(
         bom + out, exported, tree, notes,
         plan.changed_consequents, plan.added_consequents, plan.changed_sets,
+        plan.declared_actions,
     )
 
 

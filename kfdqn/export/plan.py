@@ -9,6 +9,8 @@ patch at all, so its export is the input file byte for byte.
   term's number).
 * An action the rule leaves to the default whose θ moved: ` AND a IS t @ v` is appended
   after the rule's last consequent, spelled in the rule's own keyword case.
+* An env action the file does not declare whose scores moved: `action action_i = i` is
+  declared after the last action (the name the module gives it), then as above.
 * A membership set whose parameters moved: the changed numbers are rewritten in place
   and the set is marked `learned` (once).
 """
@@ -37,10 +39,11 @@ class LearnedLike(Protocol):
 class ExportPlan:
     patches: list[Patch] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
-    """Learned values the file cannot hold (e.g. an action the file does not declare)."""
+    """Learned values the file cannot hold, for the user to read."""
     changed_consequents: int = 0
     added_consequents: int = 0
     changed_sets: int = 0
+    declared_actions: int = 0
 
 
 def action_terms(tree: ast.KnowledgeFile, action: ast.Action) -> dict[str, float]:
@@ -87,17 +90,54 @@ def plan_export(
     return plan
 
 
+def _declare_moved_actions(tree, text, learned, baseline, plan: ExportPlan) -> list[ast.Action]:
+    """Env actions the file does not declare (the module names them `action_i`) whose
+    scores moved: declare them after the last declared action's line, so that the file
+    can hold their scores too. Returns the declarations."""
+    declared_names = {a.name.text for a in tree.actions}
+    moved = sorted(
+        {action for (action, label), value in learned.theta.items()
+         if action not in declared_names and value != baseline.theta[(action, label)]},
+        key=lambda name: int(name.rsplit("_", 1)[1]),
+    )
+    if not moved:
+        return []
+    taken = {n.text for n in _names(tree)}
+    if not terms_of(tree, None) or taken & set(moved):
+        plan.notes.append(
+            f"the learned scores of the undeclared action(s) {', '.join(moved)} moved; the "
+            "file cannot hold them (no shared output terms, or the name is taken): declare "
+            "the action(s) by hand to keep them")
+        return []
+    last = max(tree.actions, key=lambda a: a.span.end)
+    keyword = text[last.span.start:last.span.start + len("action")]
+    newline = "\r\n" if "\r\n" in text else "\n"
+    line_end = text.find("\n", last.span.end)
+    lines = [f"{keyword} {name} = {name.rsplit('_', 1)[1]}" for name in moved]
+    if line_end < 0:  # the last action sits on the file's last line, with no newline
+        plan.patches.append(Patch(len(text), len(text), newline + newline.join(lines)))
+    else:
+        plan.patches.append(Patch(line_end + 1, line_end + 1,
+                                  "".join(line + newline for line in lines)))
+    plan.declared_actions += len(moved)
+    return [ast.Action(ast.Name(name), int(name.rsplit("_", 1)[1])) for name in moved]
+
+
+def _names(tree: ast.KnowledgeFile):
+    for inp in tree.inputs:
+        yield inp.name
+    for action in tree.actions:
+        yield action.name
+    for block in [tree.output] + [a.terms for a in tree.actions]:
+        if block is not None:
+            yield from (t.name for t in block.terms)
+    yield from (r.name for r in tree.rules if r.name is not None)
+
+
 def _plan_rules(tree, text, learned, baseline, plan: ExportPlan) -> None:
-    declared = sorted(tree.actions, key=lambda a: a.index)
-    declared_names = {a.name.text for a in declared}
+    new_actions = _declare_moved_actions(tree, text, learned, baseline, plan)
+    declared = sorted([*tree.actions, *new_actions], key=lambda a: a.index)
     labels = [ast.rule_label(r, k) for k, r in enumerate(tree.rules)]
-    # Actions the env has but the file does not declare (`action_2`): nowhere to write.
-    for (action, label), value in learned.theta.items():
-        if action not in declared_names and value != baseline.theta[(action, label)]:
-            plan.notes.append(
-                f"rule {label}: the learned score of undeclared action '{action}' moved to "
-                f"{format_float32(value)}; declare the action to keep it"
-            )
     for k, rule in enumerate(tree.rules):
         label = labels[k]
         written = {c.action.text: c for c in rule.consequents}
