@@ -62,6 +62,8 @@ def run_bench(options: BenchOptions, *, job_fn: JobFunction = execute_job,
         raise UsageError("--address only applies to --backend ray")
     if options.test_episodes < 1:
         raise UsageError("--test-episodes must be at least 1")
+    if options.workers < 1:
+        raise UsageError("--workers must be at least 1")
     started = time.perf_counter()
     out_dir = Path(options.out_dir)
     jobs = plan_jobs(env_id=options.env_id, algos=options.algos, seeds=options.seeds,
