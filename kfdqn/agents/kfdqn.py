@@ -258,9 +258,9 @@ class KFDQNAgent(DQNAgent):
             return F.cross_entropy(self.q_net(batch["obs"]), self._knowledge_actions(batch, "obs"))
         if not self.use_hyl:
             return super().q_loss(batch)
-        q_pair_2BA = self.q_net(batch["obs_pair"])
-        q_BA, q_next_online_BA = q_pair_2BA.split(self.config.batch_size)
+        q_BA = self.q_net(batch["obs"])
         with torch.no_grad():
+            q_next_online_BA = self.q_net(batch["next_obs"])  # Q_ω(s', ·), no gradient
             af_next_B = self._knowledge_actions(batch, "next_obs")
             target_B = hyl_target(batch["reward"], batch["discount"],
                                   self.target_net(batch["next_obs"]), q_next_online_BA,
