@@ -6,7 +6,8 @@ Cases (targets in brackets):
   * forward of rules/cartpole.kfr at batch 1 [< 50 µs] and batch 64 [< 100 µs];
   * forward of a generated 10,000-rule file at batch 64 [< 5 ms];
   * forward + backward of θ (cross-entropy against fixed actions, as the trainer's
-    knowledge update does) for rules/cartpole.kfr at batch 64 [< 200 µs].
+    knowledge update does; the gradient is reset with `theta.grad = None`, the
+    optimiser step is not included) for rules/cartpole.kfr at batch 64 [< 200 µs].
 
 Forwards run under `torch.no_grad()` (how the agent acts); each is also measured with
 autograd on. One thread (`torch.set_num_threads(1)`). Each case runs `--repeats` rounds
@@ -118,7 +119,6 @@ def cases(quick: bool) -> list[tuple[str, float | None, Callable[[], object]]]:
     obs_1 = torch.randn(1, 4, generator=generator) * 0.1
     obs_64 = torch.randn(64, 4, generator=generator) * 0.1
     actions_64 = torch.randint(0, 2, (64,), generator=generator)
-    optimiser = torch.optim.Adam(cartpole.parameters(), lr=1e-3)
 
     def no_grad(module, obs):
         def run():
@@ -130,7 +130,7 @@ def cases(quick: bool) -> list[tuple[str, float | None, Callable[[], object]]]:
         return lambda: module(obs)
 
     def forward_backward():
-        optimiser.zero_grad(set_to_none=True)
+        cartpole.theta.grad = None
         loss = torch.nn.functional.cross_entropy(cartpole(obs_64), actions_64)
         loss.backward()
 

@@ -495,3 +495,15 @@ def test_converting_the_module_to_float64_equals_compiling_in_float64(seed: int)
         # float32 parameters widened to float64 differ from float64 ones in the 8th digit.
         assert torch.allclose(converted(obs), native(obs), atol=1e-6, rtol=0)
         assert converted(obs).dtype == torch.float64
+
+
+def test_moving_a_bound_module_to_float64_keeps_it_right() -> None:
+    tree = gaussian_and_tree(4)
+    knowledge = compile_knowledge(tree)
+    obs = random_obs(4, 8) / 2
+    knowledge(obs.float())  # bound (and its fast path built) in float32
+    knowledge.double()
+    native = compile_knowledge(tree, dtype=torch.float64)
+    with torch.no_grad():
+        assert knowledge(obs).dtype == torch.float64
+        assert torch.allclose(knowledge(obs), native(obs), atol=1e-6, rtol=0)

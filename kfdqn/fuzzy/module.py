@@ -109,6 +109,8 @@ class FuzzyKnowledge(nn.Module):
         self.input_names: list[str] = list(spec.input_names)
         self.set_names: list[tuple[str, str]] = [(s.input_name, s.name) for s in spec.sets]
         self._strict_obs_dim = obs_dim
+        self._obs_dim: int | None = None
+        self._fast: tuple | None = None
 
         self.theta = nn.Parameter(torch.tensor(spec.theta_init, dtype=dtype))
         """[A, R]: the score each rule gives each action, in the file's rule order."""
@@ -120,10 +122,10 @@ class FuzzyKnowledge(nn.Module):
         self._build_levels(dtype)
         self._build_log_gaussian(dtype)
         self._refresh()
-        self._obs_dim: int | None = None
         self._plain_obs = all(f.kind == "index" and not f.absolute for f in spec.features)
         if obs_dim is not None:
             self._bind(obs_dim)
+        self._rebuild_fast()
         self.register_load_state_dict_post_hook(_refresh_after_load)
 
     # -- compile-time construction -------------------------------------------
@@ -224,6 +226,7 @@ class FuzzyKnowledge(nn.Module):
             if self._log_gaussian:
                 # exponent_k = sum_s M[k, s] * (-0.5 / sigma_s^2) * (x_s - c_s)^2
                 self._const("_log_gaussian_Mk", self._log_gaussian_M * self._gaussian_c1.T)
+        self._rebuild_fast()
 
     def _build_log_gaussian(self, dtype: torch.dtype) -> None:
         """A file of plain AND rules over gaussians (the paper's kind of knowledge) needs
@@ -393,6 +396,7 @@ class FuzzyKnowledge(nn.Module):
             rows = [input_row[self.spec.sets[i].input_index] for i in members]
             self._const(f"_{kind}_x_idx", torch.tensor(rows, dtype=torch.long))
         self._obs_dim = obs_dim
+        self._rebuild_fast()
 
     # -- evaluation (all internal values are [rows, B]) ------------------------
 
@@ -514,6 +518,22 @@ class FuzzyKnowledge(nn.Module):
             theta_AR = theta_AR.index_select(1, self._circuit_rule)
         return F.linear(weights_RB.T, theta_AR)
 
+    def _rebuild_fast(self) -> None:
+        """Gather the constants of `forward`'s fast path (frozen AND-of-gaussians
+        files), or None. Rebuilt whenever they change: binding, refresh, `.to()`."""
+        self._dtype = self.theta.dtype
+        self._fast = None
+        if self._log_gaussian and not self.learn_memberships and self._obs_dim is not None:
+            self._fast = (
+                self._gaussian_x_idx, self._gaussian_c0, self._log_gaussian_Mk,
+                self._post_scale if self._post_affine else None, self._eps,
+            )
+
+    def _apply(self, fn, *args, **kwargs):
+        module = super()._apply(fn, *args, **kwargs)
+        self._rebuild_fast()  # the buffers are new tensors now
+        return module
+
     def _normalised_scores(self, firing_RB: torch.Tensor) -> torch.Tensor:
         """`zeta @ theta.T`. A small rule base normalises the firings first: with frozen
         memberships they carry no gradient, so the division stays out of θ's autograd
@@ -526,6 +546,19 @@ class FuzzyKnowledge(nn.Module):
 
     def forward(self, obs_BD: torch.Tensor) -> torch.Tensor:
         """Scores [B, A] (or [A] for one observation [D])."""
+        fast = self._fast
+        if (fast is not None and obs_BD.dim() == 2 and obs_BD.shape[1] == self._obs_dim
+                and obs_BD.dtype == self._dtype):
+            # The agent calls this every env step: the AND-of-gaussians evaluation of
+            # `_firing_from` with its constants at hand (same ops, no lookups).
+            x_idx, center_S1, Mk_RS, weight_R1, eps = fast
+            firing_RB = (Mk_RS @ (obs_BD.T.index_select(0, x_idx) - center_S1).square()).exp()
+            if weight_R1 is not None:
+                firing_RB = firing_RB * weight_R1
+            total_1B = firing_RB.sum(0, keepdim=True) + eps
+            if firing_RB.numel() <= _NORMALISE_FIRST_MAX:
+                return F.linear((firing_RB / total_1B).T, self.theta)
+            return F.linear(firing_RB.T, self.theta) / total_1B.T
         obs_BD, single = self._prepare(obs_BD)
         scores_BA = self._normalised_scores(self._firing(obs_BD))
         return scores_BA[0] if single else scores_BA
