@@ -11,8 +11,15 @@ import importlib
 import os
 import sys
 
-import click
 import typer
+
+# Typer 0.2x vendors its own click as typer._click (and does not depend on click);
+# older Typer releases use click itself. Catch the usage errors of whichever is in use
+# (typer.Exit and typer.Abort name the right classes in both).
+try:
+    from typer._click import exceptions as _click_exceptions
+except ImportError:  # older typer
+    from click import exceptions as _click_exceptions
 
 from kfdqn.errors import DiagnosticsError, KfdqnError
 
@@ -43,16 +50,6 @@ def _print_error(error: KfdqnError) -> None:
         sys.stderr.write(f"  hint: {error.hint}\n")
 
 
-# Typer 0.2x vendors its own click (typer._click); catch its exceptions and click's.
-_CLICK_ERRORS: tuple[type[Exception], ...] = (click.ClickException,)
-_ABORTS: tuple[type[BaseException], ...] = (click.exceptions.Abort, typer.Abort)
-try:
-    from typer._click import exceptions as _typer_click
-
-    _CLICK_ERRORS += (_typer_click.ClickException,)
-except ImportError:  # older typer: it uses click itself
-    pass
-
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script. Known errors become a message and an exit
@@ -70,12 +67,12 @@ def main(argv: list[str] | None = None) -> int:
             raise
         _print_error(error)
         return error.exit_code
-    except click.exceptions.Exit as done:
+    except typer.Exit as done:
         return done.exit_code
-    except _ABORTS:
+    except typer.Abort:
         sys.stderr.write("aborted\n")
         return 130
-    except _CLICK_ERRORS as error:
+    except _click_exceptions.ClickException as error:
         error.show()
         return error.exit_code
     except KeyboardInterrupt:
