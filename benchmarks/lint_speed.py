@@ -80,8 +80,8 @@ def time_lint(path: Path, repeats: int, cwd: Path) -> dict:
         times.append(time.perf_counter() - start)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
-        if done.returncode not in (0, 1):
-            raise SystemExit(f"lint failed ({done.returncode}): {done.stderr[-2000:]}")
+        if done.returncode != 0:  # both files are clean: anything else is a broken run
+            raise SystemExit(f"lint exited {done.returncode}: {done.stderr[-2000:]}")
     return {
         "command": " ".join(cmd),
         "exit_code": done.returncode,

@@ -56,7 +56,7 @@ def write_atomically(path: Path, text: str) -> None:
 
 def fmt(
     paths: Annotated[
-        list[Path], typer.Argument(help="The .kfr files to format.", metavar="PATH...")
+        list[Path], typer.Argument(help="The .kfr files to format.", metavar="PATH")
     ],
     check: Annotated[
         bool, typer.Option("--check", help="Change nothing; exit 1 if a file would change.")

@@ -55,7 +55,7 @@ def env_spaces(env_id: str) -> EnvSpaces:
 
 def lint(
     paths: Annotated[
-        list[Path], typer.Argument(help="The .kfr files to check.", metavar="PATH...")
+        list[Path], typer.Argument(help="The .kfr files to check.", metavar="PATH")
     ],
     env: Annotated[
         str | None,
