@@ -155,7 +155,7 @@ def versions() -> dict:
     except (OSError, subprocess.CalledProcessError):
         commit, dirty = "unknown", ""
     return {
-        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "commit": commit + (" (kfdqn/fuzzy modified)" if dirty else ""),
         "python": platform.python_version(),
         "torch": torch.__version__,
@@ -201,10 +201,10 @@ def render(results: list[dict], info: dict, baseline: dict | None) -> str:
         if key != "round_ms":
             lines.append(f"- {key}: {value}")
     if baseline:
+        old = baseline["info"]
         lines += ["", "## Before", "",
-                  f"The 'before' column: {baseline['info'].get('label', 'baseline')} "
-                  f"(commit {baseline['info'].get('commit')}, measured "
-                  f"{baseline['info'].get('date')})."]
+                  f"The 'before' column: {old.get('label', 'an earlier run')}; measured "
+                  f"{old.get('date')}, load average {old.get('load_average')}."]
     return "\n".join(lines) + "\n"
 
 
