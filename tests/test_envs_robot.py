@@ -228,3 +228,35 @@ def test_headless_env_connects_direct_and_human_without_display_is_a_clear_error
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(ConfigError, match="display"):
         make_env("robot-goal", render_mode="human")
+
+
+def test_wheeled_model_is_repeatable_and_drives_like_the_unicycle():
+    wheeled = gymnasium.make("robot-obstacle", robot_model="wheeled")
+    check_env(wheeled.unwrapped, skip_render_check=True)
+    first = _episode_digest(wheeled, seed=4, steps=25)
+    _episode_digest(wheeled, seed=5, steps=25)
+    fresh = gymnasium.make("robot-obstacle", robot_model="wheeled")
+    assert _episode_digest(wheeled, seed=4, steps=25) == first == _episode_digest(
+        fresh, seed=4, steps=25)
+    fresh.close()
+    # The same actions move the URDF robot (motors, friction, inertia) about where the
+    # kinematic model goes, but not exactly there.
+    kinematic = gymnasium.make("robot-goal")
+    empty = {"start": (0.0, 0.0, 0.0), "goal": (2.5, 0.0), "obstacles": []}
+    wheeled.reset(seed=0, options=empty)
+    kinematic.reset(seed=0, options=empty)
+    for action in [2] * 10 + [0] * 6 + [1] * 6:
+        *_, wheeled_info = wheeled.step(action)
+        *_, kinematic_info = kinematic.step(action)
+    gap = np.subtract(wheeled_info["position"][:2], kinematic_info["position"][:2])
+    assert 0.0 < np.hypot(*gap) < 0.05
+    assert abs(wheeled_info["position"][2] - kinematic_info["position"][2]) < 0.05
+    wheeled.close()
+    kinematic.close()
+
+
+def test_wheeled_model_needs_whole_physics_steps():
+    with pytest.raises(ConfigError, match="whole number"):
+        gymnasium.make("robot-goal", robot_model="wheeled", dt=0.2, sim_hz=241)
+    with pytest.raises(ConfigError, match="robot_model"):
+        gymnasium.make("robot-goal", robot_model="tracked")

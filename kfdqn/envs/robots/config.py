@@ -25,6 +25,14 @@ class RobotEnvConfig:
     """Height of the walls and obstacles, m (above the lidar's scan plane)."""
 
     # --- robot and kinematics --------------------------------------------------------
+    robot_model: str = "unicycle"
+    """"unicycle" (default): kinematic, integrated exactly, bitwise repeatable and fast.
+    "wheeled": a small differential-drive URDF (two motor-driven wheels, two casters)
+    moved by Bullet's dynamics at sim_hz; the world is rebuilt at every reset so that
+    episodes stay repeatable (~120 steps/s here, ~30x slower than the unicycle)."""
+    sim_hz: int = 240
+    """Physics rate of the wheeled model, Hz; dt * sim_hz must be a whole number of
+    physics steps per env step (48 by default)."""
     robot_radius: float = 0.15
     """Radius of the robot's round body, m (a small differential-drive base)."""
     dt: float = 0.2
@@ -122,6 +130,14 @@ class RobotEnvConfig:
                 hint="lidar ranges are measured from the robot centre")
         if self.turn_forward_speed < 0 or self.lidar_noise < 0:
             raise ConfigError("robot env: turn_forward_speed and lidar_noise must be >= 0")
+        if self.robot_model not in ("unicycle", "wheeled"):
+            raise ConfigError(f"robot env: robot_model must be 'unicycle' or 'wheeled', "
+                              f"got {self.robot_model!r}")
+        substeps = self.dt * self.sim_hz
+        if self.robot_model == "wheeled" and (
+                self.sim_hz < 1 or abs(substeps - round(substeps)) > 1e-9 or substeps < 1):
+            raise ConfigError(f"robot env: dt * sim_hz must be a whole number of physics "
+                              f"steps, got {self.dt} * {self.sim_hz} = {substeps}")
         if self.lidar_height >= self.wall_height:
             raise ConfigError("robot env: lidar_height must be below wall_height")
         if self.min_start_goal_distance >= self.arena_size * math.sqrt(2) - 2 * self.clearance:

@@ -13,7 +13,9 @@ default 90 rays:
 Actions `Discrete(3)`: 0 turn left, 1 turn right, 2 move forward. Reward: paper eq. 35
 (see `task.outcome`). Every constant is a keyword argument (see `RobotEnvConfig`).
 The env truncates by itself after `max_steps` steps, so the final `info` carries the
-episode's trajectory whether it ended by success, collision or time.
+episode's trajectory whether it ended by success, collision or time. The robot is a
+kinematic unicycle, or with `robot_model="wheeled"` a differential-drive URDF moved by
+Bullet's dynamics (see wheeled.py).
 """
 
 from __future__ import annotations
@@ -32,7 +34,10 @@ from kfdqn.envs.robots.lidar import Lidar
 from kfdqn.envs.robots.robot import ACTION_NAMES, FORWARD, Pose, Unicycle, wrap_angle
 from kfdqn.envs.robots.simulator import Simulator, pool_sizes
 from kfdqn.envs.robots.task import BOX, CAPSULE, Layout, Obstacle, outcome, sample_layout
+from kfdqn.envs.robots.wheeled import WheeledDrive
 from kfdqn.errors import ConfigError
+
+_SETTLE_STEPS = 24  # physics steps after loading the wheeled robot (0.1 s at 240 Hz)
 
 
 class RobotNavEnv(gymnasium.Env):
@@ -70,10 +75,15 @@ class RobotNavEnv(gymnasium.Env):
         self.sim = Simulator(arena_size=cfg.arena_size, wall_height=cfg.wall_height,
                              robot_radius=cfg.robot_radius, n_pool=cfg.n_obstacles,
                              obstacle_sizes=(cfg.obstacle_min_size, cfg.obstacle_max_size),
-                             gui=render_mode == "human", visuals=render_mode is not None)
+                             gui=render_mode == "human", visuals=render_mode is not None,
+                             kinematic=cfg.robot_model == "unicycle", sim_hz=cfg.sim_hz)
         self.lidar = Lidar(self.sim.client, cfg.n_rays, cfg.lidar_range, cfg.lidar_height)
         self.kinematics = Unicycle(cfg.dt, cfg.forward_speed, cfg.turn_rate,
                                    cfg.turn_forward_speed)
+        self.drive: WheeledDrive | None = None
+        if cfg.robot_model == "wheeled":
+            self.drive = WheeledDrive(self.sim.client, cfg.robot_radius, self.kinematics,
+                                      cfg.sim_hz)
         n = cfg.n_rays
         low = np.concatenate([np.zeros(n), [-math.pi, 0.0, 0.0]]).astype(np.float32)
         high = np.concatenate([np.full(n, cfg.lidar_range),
@@ -168,10 +178,16 @@ class RobotNavEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self.layout = self._layout_from_options(options)
+        if self.drive is not None:
+            self.sim.build_world()
         self.sim.place_obstacles(list(self.layout.obstacles))
         self.sim.set_goal(*self.layout.goal)
         self.pose = self.layout.start
         self.sim.set_robot(self.pose.x, self.pose.y, self.pose.yaw)
+        if self.drive is not None:
+            self.drive.build(self.pose)
+            self.drive.settle(_SETTLE_STEPS)  # let the wheels and casters take the load
+            self.pose = self.drive.pose()
         self._steps = 0
         self._prev_action = FORWARD
         self._trajectory = [(self.pose.x, self.pose.y, self.pose.yaw)]
@@ -187,7 +203,10 @@ class RobotNavEnv(gymnasium.Env):
         action = int(action)
         if not 0 <= action < 3:
             raise ValueError(f"action must be 0, 1 or 2, got {action}")
-        self.pose = self.kinematics.step(self.pose, action)
+        if self.drive is not None:
+            self.pose = self.drive.step(action)
+        else:
+            self.pose = self.kinematics.step(self.pose, action)
         if self.render_mode is not None:
             self.sim.set_robot(self.pose.x, self.pose.y, self.pose.yaw)
         self._trajectory.append((self.pose.x, self.pose.y, self.pose.yaw))
@@ -212,6 +231,9 @@ class RobotNavEnv(gymnasium.Env):
         return None  # "human": the GUI window shows the world live; None: nothing
 
     def close(self) -> None:
+        if getattr(self, "drive", None) is not None:
+            self.drive.close()
+            self.drive = None
         if getattr(self, "sim", None) is not None:
             self.sim.close()
             self.sim = None

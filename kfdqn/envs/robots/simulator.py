@@ -35,34 +35,59 @@ class Simulator:
 
     def __init__(self, *, arena_size: float, wall_height: float, robot_radius: float,
                  n_pool: int, obstacle_sizes: tuple[float, float], gui: bool,
-                 visuals: bool) -> None:
+                 visuals: bool, kinematic: bool = True, sim_hz: int = 240) -> None:
         self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         self.visuals = visuals or gui
         self.arena_size = arena_size
         self.wall_height = wall_height
-        self._custom_ids: list[int] = []
+        self.robot_radius = robot_radius
+        self.kinematic = kinematic
+        self.sim_hz = sim_hz
+        self._pool_sizes = pool_sizes(n_pool, *obstacle_sizes) if n_pool else []
         if gui:
             pybullet.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0,
                                               physicsClientId=self.client)
             pybullet.resetDebugVisualizerCamera(arena_size * 1.2, 0.0, -89.0, [0, 0, 0],
                                                 physicsClientId=self.client)
+        self.build_world()
+
+    def build_world(self) -> None:
+        """(Re)build everything from an empty world. The kinematic robot builds once;
+        the wheeled one rebuilds at every reset (`resetSimulation` first), because a
+        dynamic body reset in place carries solver and contact state into the next
+        episode."""
+        self._custom_ids: list[int] = []
+        if not self.kinematic:
+            p = pybullet
+            p.resetSimulation(physicsClientId=self.client)
+            p.setPhysicsEngineParameter(fixedTimeStep=1.0 / self.sim_hz,
+                                        deterministicOverlappingPairs=1,
+                                        physicsClientId=self.client)
+            p.setGravity(0.0, 0.0, -9.81, physicsClientId=self.client)
+            floor = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=self.client)
+            floor_id = p.createMultiBody(0.0, floor, -1, [0, 0, 0],
+                                         physicsClientId=self.client)
+            if self.visuals:  # Bullet draws a plane as a checkerboard: paint it plain
+                p.changeVisualShape(floor_id, -1, rgbaColor=(0.92, 0.92, 0.9, 1.0),
+                                    textureUniqueId=-1, physicsClientId=self.client)
         self._build_floor_and_walls()
-        sizes = pool_sizes(n_pool, *obstacle_sizes) if n_pool else []
         self.pool: dict[str, list[tuple[float, int]]] = {
-            BOX: [(s, self._make_obstacle_body(BOX, s)) for s in sizes],
-            CAPSULE: [(s, self._make_obstacle_body(CAPSULE, s)) for s in sizes],
+            BOX: [(s, self._make_obstacle_body(BOX, s)) for s in self._pool_sizes],
+            CAPSULE: [(s, self._make_obstacle_body(CAPSULE, s)) for s in self._pool_sizes],
         }
-        # The robot's body shows its pose (rendering, GUI, user queries). Collisions are
-        # judged from the lidar (eq. 35), so the body takes part in no collision test:
-        # mass > 0 keeps it out of the static group the lidar's mask selects, and
-        # filter group/mask 0 keeps it out of the broadphase (rays start inside it and
-        # would otherwise pay a narrowphase test against it, ~40 us per scan).
-        self.robot_id = self._make_body(
-            pybullet.GEOM_CYLINDER, dict(radius=robot_radius, height=0.2),
-            mass=1.0, position=(0.0, 0.0, 0.1), colour=_COLOURS["robot"],
-            visual_kwargs=dict(radius=robot_radius, length=0.2))
-        pybullet.setCollisionFilterGroupMask(self.robot_id, -1, 0, 0,
-                                             physicsClientId=self.client)
+        self.robot_id = -1
+        if self.kinematic:
+            # The robot's body shows its pose (rendering, GUI, user queries). Collisions
+            # are judged from the lidar (eq. 35), so the body takes part in no collision
+            # test: mass > 0 keeps it out of the static group the lidar's mask selects,
+            # and filter group/mask 0 keeps it out of the broadphase (rays start inside
+            # it and would otherwise pay a narrowphase test against it, ~40 us a scan).
+            self.robot_id = self._make_body(
+                pybullet.GEOM_CYLINDER, dict(radius=self.robot_radius, height=0.2),
+                mass=1.0, position=(0.0, 0.0, 0.1), colour=_COLOURS["robot"],
+                visual_kwargs=dict(radius=self.robot_radius, length=0.2))
+            pybullet.setCollisionFilterGroupMask(self.robot_id, -1, 0, 0,
+                                                 physicsClientId=self.client)
         self.goal_id = None
         if self.visuals:
             visual = pybullet.createVisualShape(pybullet.GEOM_SPHERE, radius=0.12,
@@ -87,12 +112,13 @@ class Simulator:
 
     def _build_floor_and_walls(self) -> None:
         half, thick, h = self.arena_size / 2, 0.1, self.wall_height
-        if self.visuals:
+        if self.visuals and self.kinematic:  # (the wheeled model's floor plane shows)
             visual = pybullet.createVisualShape(
                 pybullet.GEOM_BOX, halfExtents=[half + thick, half + thick, 0.005],
                 rgbaColor=(0.92, 0.92, 0.9, 1.0), physicsClientId=self.client)
             pybullet.createMultiBody(0.0, -1, visual, [0, 0, -0.005],
                                      physicsClientId=self.client)
+        if self.visuals:
             walls = [((half + thick / 2, 0.0), (thick / 2, half + thick)),
                      ((-half - thick / 2, 0.0), (thick / 2, half + thick)),
                      ((0.0, half + thick / 2), (half + thick, thick / 2)),
@@ -157,7 +183,9 @@ class Simulator:
             self._move(body, obstacle.x, obstacle.y, z, obstacle.yaw)
 
     def set_robot(self, x: float, y: float, yaw: float) -> None:
-        self._move(self.robot_id, x, y, 0.1, yaw)
+        """Show the kinematic robot at a pose (the wheeled one moves by itself)."""
+        if self.kinematic:
+            self._move(self.robot_id, x, y, 0.1, yaw)
 
     def set_goal(self, x: float, y: float) -> None:
         if self.goal_id is not None:
