@@ -50,8 +50,7 @@ OPTIONS: dict[str, tuple[str, ...]] = {"or": ("max", "probsum")}
 def membership_centre(mf: MembershipFn) -> float | None:
     """Where a set is "most itself": the gaussian's centre, the triangle's peak, the
     middle of the trapezoid's plateau, the sigmoid's midpoint."""
-    values = [p.value.value for p in mf.params]
-    named = _bind_params(mf)
+    named = bind_params(mf)
     if named is None:
         return None
     if mf.kind == "gaussian":
@@ -62,11 +61,10 @@ def membership_centre(mf: MembershipFn) -> float | None:
         return (named["b"] + named["c"]) / 2
     if mf.kind == "sigmoid":
         return named["center"]
-    del values
     return None
 
 
-def _bind_params(mf: MembershipFn) -> dict[str, float] | None:
+def bind_params(mf: MembershipFn) -> dict[str, float] | None:
     """Parameters by name (positional, then keyword), or None when they do not fit."""
     names = MEMBERSHIP_PARAMS.get(mf.kind)
     if names is None:
@@ -78,10 +76,6 @@ def _bind_params(mf: MembershipFn) -> dict[str, float] | None:
             return None
         bound[key] = p.value.value
     return bound if len(bound) == len(names) else None
-
-
-def bind_params(mf: MembershipFn) -> dict[str, float] | None:
-    return _bind_params(mf)
 
 
 class _Checker:

@@ -287,10 +287,6 @@ def _atom_list(a: Antecedent) -> list[Is]:
     return [x for o in a.operands for x in _atom_list(o)]
 
 
-def _inputs_of(a: Antecedent) -> set[str]:
-    return {atom.input.text for atom in _atom_list(a)}
-
-
 def _evaluate(np: Any, a: Antecedent, mu: dict, or_max: bool) -> Any:
     if isinstance(a, Is):
         return _hedged(np, mu[(a.input.text, a.set.text)], a)
@@ -306,7 +302,3 @@ def _evaluate(np: Any, a: Antecedent, mu: dict, or_max: bool) -> Any:
         else:
             result = result + v - result * v
     return result
-
-
-def universe_of(inp: Input) -> tuple[float, float]:
-    return inp.lo.value, inp.hi.value
