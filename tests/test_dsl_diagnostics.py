@@ -358,3 +358,24 @@ def test_a_comment_can_allow_warnings_but_not_errors():
     broken = sub("IF angle IS left", "IF angel IS left")
     assert "KFR101" in codes("# kfr: allow KFR101 KFR202\n" + broken)
     assert "KFR202" not in codes("# kfr: allow KFR101 KFR202\n" + broken)
+
+
+def test_several_syntax_errors_in_one_run():
+    text = (
+        "input x = obs[0] in [0, 1] {\n"
+        "    a = gaussian(0, 1)\n"  # the block is never closed
+        "action l = 0\n"
+        "action r 1\n"  # '=' missing
+        "output { small = 0 default small }\n"
+        "IF x IS a p IS l\n"  # THEN missing
+        "IF x IS a THEN r IS small\n"
+    )
+    tree, found = parse(text, "t.kfr")
+    assert tree is None
+    assert [(d.code, d.span.line) for d in found] == [("KFR002", 3), ("KFR001", 4), ("KFR001", 6)]
+
+
+def test_at_most_ten_syntax_errors():
+    text = "action a 0\n" * 50
+    tree, found = parse(text)
+    assert tree is None and len(found) == 10

@@ -744,10 +744,61 @@ def parse_syntax(
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
-        return _parse_locked(text, index, filename)
+        tree, diagnostics = _parse_locked(text, index, filename)
+        if tree is None:
+            diagnostics = _more_syntax_errors(text, index, filename, diagnostics)
+        return tree, diagnostics
     finally:
         if gc_was_enabled:
             gc.enable()
+
+
+MAX_SYNTAX_ERRORS = 10
+"""How many syntax errors one run reports (after the first, the parser resumes at the
+next line that starts an item)."""
+
+_SYNTAX_CODES = {"KFR001", "KFR002", "KFR004"}
+_ITEM_LINE_RE = re.compile(
+    r"^[ \t]*(?:knowledge|option|input|action|output|rule|if)(?![A-Za-z0-9_])",
+    re.IGNORECASE | re.MULTILINE,
+)
+
+
+def _more_syntax_errors(
+    text: str, index: LineIndex, filename: str, found: list[Diagnostic]
+) -> list[Diagnostic]:
+    """Resume after a syntax error at the next line that starts an item, with the text
+    before it blanked out (so positions stay true), to report later syntax errors too.
+    Only syntax is reported this way: names declared in the skipped part are unknown
+    to the rest, so no semantic check runs on a file with syntax errors."""
+    out = list(found)
+    seen = {(d.code, d.span) for d in out}
+    resume = 0
+    for _ in range(MAX_SYNTAX_ERRORS - 1):
+        errors = [d for d in out if d.code in _SYNTAX_CODES]
+        if not errors:
+            break
+        last = errors[-1]
+        if last.span.start >= len(text.rstrip()):
+            break  # the end of the file: nothing after it to resume at
+        # An item keyword that ended an unclosed block starts the next item itself;
+        # otherwise resume on a later line.
+        line = last.span.line
+        start = index.starts[line - 1]
+        if last.code != "KFR002" or start <= resume:
+            start = index.starts[line] if line < len(index.starts) else len(text)
+        m = _ITEM_LINE_RE.search(text, max(start, resume + 1))
+        if m is None:
+            break
+        resume = m.start()
+        blank = re.sub(r"[^\n]", " ", text[:resume])
+        _, more = _parse_locked(blank + text[resume:], index, filename)
+        new = [d for d in more if (d.code, d.span) not in seen]
+        if not new:
+            break
+        seen.update((d.code, d.span) for d in new)
+        out += new
+    return out
 
 
 def _parse_locked(
