@@ -14,6 +14,10 @@ then copies contiguous rows, which is what makes a 10,000-rule base cheap. Withi
 level the nodes are grouped, roots first, so the rules' firing strengths come out in
 "circuit order"; θ is read in that order through a fixed permutation (θ itself, and
 everything the module returns, stays in the file's rule order).
+
+Files of plain AND rules over gaussians (the paper's knowledge) skip the circuit: a
+product of gaussians is `exp(M @ (k * (x - c)^2))`, one matrix product (see
+`_build_log_gaussian`), and `forward` has a lookup-free fast path for them.
 """
 
 from __future__ import annotations
