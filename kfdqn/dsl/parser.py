@@ -79,6 +79,11 @@ _CONDITION_RE = fastpath.CONDITION_RE
 _CONSEQUENT_RE = fastpath.CONSEQUENT_RE
 _RULE_HEAD_RE = fastpath.RULE_HEAD_RE
 _PLAIN_RULE_RE = fastpath.PLAIN_RULE_RE
+_WORD_RE = re.compile(r"[^\s:@]+|[:@]")  # the words of a one-line plain rule
+_HEDGES = frozenset({"very", "somewhat"})
+WORD_SCAN = True
+"""Split one-line plain rules by walking their words (False: by the fast-path regexes;
+the two give the same trees, which a test checks)."""
 
 
 class _Locator:
@@ -461,6 +466,8 @@ class _Builder:
         """A whole plain rule lexed as one token (see fastpath.PLAIN_RULE)."""
         tok = c[0]
         text = str(tok)
+        if WORD_SCAN and tok.line == tok.end_line:
+            return self._plain_rule_words(tok, text)
         m = _PLAIN_RULE_RE.match(text)
         assert m is not None
         at = _Locator(tok)
@@ -471,6 +478,81 @@ class _Builder:
         if m.group(4) is not None:
             weight = self._number_text(m.group(4), at.span(*m.span(4)))
         return _make_rule(antecedent, consequents, name, weight, (), None, at.span(0, len(text)))
+
+    def _plain_rule_words(self, tok: Any, text: str) -> Rule:
+        """`plain_rule` for a one-line token, by walking its words: the lexer has already
+        checked the token against PLAIN_RULE, so its words come in the grammar's order
+        and no name among them is a reserved word (the hot path of a big file)."""
+        line, col, pos = tok.line, tok.column, tok.start_pos
+        spans = [m.span() for m in _WORD_RE.finditer(text)]
+        words = [text[a:b] for a, b in spans]
+        lower = [w.lower() for w in words]
+
+        def name_at(k: int) -> Name:
+            a, b = spans[k]
+            return _make_name(words[k], _span(line, col + a, line, col + b, pos + a, pos + b))
+
+        def span_of(k: int, j: int) -> Span:
+            a, b = spans[k][0], spans[j][1]
+            return _span(line, col + a, line, col + b, pos + a, pos + b)
+
+        i, n = 0, len(words)
+        name = None
+        if lower[0] == "rule":
+            name = name_at(1)
+            i = 3  # rule NAME :
+        i += 1  # IF
+        conditions = []
+        while True:
+            first = i
+            input_name = name_at(i)
+            i += 2  # INPUT IS
+            negated = lower[i] == "not"
+            if negated:
+                i += 1
+            hedges = []
+            while lower[i] in _HEDGES:
+                hedges.append(lower[i])
+                i += 1
+            conditions.append(
+                _make_is(input_name, name_at(i), tuple(hedges), negated, span_of(first, i))
+            )
+            i += 1
+            if lower[i] == "and":
+                i += 1
+                continue
+            break  # THEN
+        i += 1
+        consequents = []
+        while True:
+            first = i
+            action, term = name_at(i), name_at(i + 2)
+            i += 3
+            value = None
+            if i < n and words[i] == "@":
+                a, b = spans[i + 1]
+                value = self._number_text(
+                    words[i + 1], _span(line, col + a, line, col + b, pos + a, pos + b)
+                )
+                i += 2
+            consequents.append(_make_consequent(action, term, value, span_of(first, i - 1)))
+            if i < n and lower[i] == "and":
+                i += 1
+                continue
+            break
+        weight = None
+        if i < n and lower[i] == "with":
+            a, b = spans[i + 1]
+            weight = self._number_text(
+                words[i + 1], _span(line, col + a, line, col + b, pos + a, pos + b)
+            )
+        if len(conditions) == 1:
+            antecedent: Is | And = conditions[0]
+        else:
+            antecedent = _make_and(
+                tuple(conditions), _join(conditions[0].span, conditions[-1].span)
+            )
+        return _make_rule(antecedent, tuple(consequents), name, weight, (), None, span_of(0, n - 1))
 
     def _nested(self, node: Any, operands: Sequence[Any]) -> Any:
         depth = 1 + max(self.depth.get(id(o), 1) for o in operands)
