@@ -582,6 +582,10 @@ def _join(a: Span, b: Span) -> Span:
 
 
 def _atoms(a: Antecedent) -> list[Is]:
+    if type(a) is Is:
+        return [a]
+    if type(a) is And and all(type(o) is Is for o in a.operands):  # the common case
+        return list(a.operands)  # type: ignore[arg-type]
     out: list[Is] = []
     stack = [a]
     while stack:
