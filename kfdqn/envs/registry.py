@@ -3,11 +3,11 @@
 Registration uses string entry points, so importing this module (or registering) does
 not import PyBullet; the env module is imported only when an env is built.
 
-Gymnasium 1.x no longer loads `gymnasium.envs` entry-point plugins, so the entry point
-in pyproject.toml alone does not register anything: `import kfdqn.envs` (or any
-`kfdqn.envs.*` module) calls `register_envs()`, and `kfdqn.envs.lookup.make_env` does
-too. After that `gymnasium.make("robot-goal")` works; `gymnasium.make("kfdqn.envs:robot-goal")`
-works without any prior import.
+Gymnasium 1.x no longer loads `gymnasium.envs` entry-point plugins, so `import kfdqn`
+installs a hook that calls `register_envs()` once gymnasium is imported
+(kfdqn.envs.autoregister); `kfdqn.envs.lookup.make_env` calls it too. After that
+`gymnasium.make("robot-goal")` works; `gymnasium.make("kfdqn.envs:robot-goal")` works
+without any prior import.
 """
 
 from __future__ import annotations
