@@ -294,3 +294,14 @@ def test_the_word_walk_and_the_regex_split_of_plain_rules_agree(rule: A.Rule, pa
         trees.append(tree)
     assert trees[0] == trees[1] == A.KnowledgeFile((rule,))
     assert _spans(trees[0]) == _spans(trees[1])
+
+
+WORDS = PIECES + sorted(KEYWORDS) + [
+    "x", "a", "l", "gaussian", "triangle", "0.5", "-1", "2", "1e-3", "# c\n", "IS", "NOT",
+]  # fmt: skip
+
+
+@SETTINGS
+@given(st.lists(st.sampled_from(WORDS), max_size=40), st.sampled_from([" ", "", "\n"]))
+def test_token_soup_gives_only_diagnostics(words: list[str], sep: str):
+    _check_never_raises(sep.join(words))
