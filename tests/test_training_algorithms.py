@@ -17,6 +17,9 @@ KEYS = {"episode", "return", "length", "success", "stage", "env_steps", "loss",
 
 
 
+# CartPole-v0 is the paper's env; Gymnasium warns that v1 exists.
+pytestmark = pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")
+
 @pytest.fixture(autouse=True)
 def one_thread():
     """Training runs single-threaded (as `train` does): on a shared machine extra

@@ -16,6 +16,9 @@ MOUNTAINCAR = ROOT / "rules" / "mountaincar.kfr"
 FAST = ["--set", "max_episode_steps=30", "--set", "learning_starts=40", "--quiet"]
 
 
+# CartPole-v0 is the paper's env; Gymnasium warns that v1 exists.
+pytestmark = pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")
+
 @pytest.fixture(autouse=True)
 def one_thread():
     import torch
