@@ -66,3 +66,14 @@ def test_every_field_has_a_docstring():
     for name in FIELD_NAMES:
         after = source.split(f"    {name}:", 1)[1].split("\n", 2)[1].strip()
         assert after.startswith('"""'), f"{name} has no docstring"
+
+
+def test_normalize_obs_scales_the_network_input_only():
+    import numpy as np
+    import torch
+
+    from kfdqn.agents.networks import ObsScale
+
+    scale = ObsScale(np.array([-1.2, -0.07, -np.inf]), np.array([0.6, 0.07, np.inf]))
+    out = scale(torch.tensor([[-1.2, 0.07, 5.0], [0.6, 0.0, -3.0]]))
+    assert out.tolist() == pytest.approx([[-1.0, 1.0, 5.0], [1.0, 0.0, -3.0]])

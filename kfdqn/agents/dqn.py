@@ -28,13 +28,14 @@ class DQNAgent(Agent):
 
     def __init__(self, obs_dim: int, n_actions: int, config: TrainConfig,
                  rng: np.random.Generator, double: bool = False, dueling: bool = False,
-                 buffer_extra_dims: dict[str, int] | None = None) -> None:
+                 buffer_extra_dims: dict | None = None, obs_bounds=None) -> None:
         super().__init__(rng)
         self.config = config
         self.obs_dim = obs_dim
         self.n_actions = n_actions
         self.double = double
-        self.q_net = q_network(obs_dim, n_actions, list(config.net_arch), dueling)
+        self.q_net = q_network(obs_dim, n_actions, list(config.net_arch), dueling,
+                               obs_bounds if config.normalize_obs else None)
         self.target_net = copy.deepcopy(self.q_net)
         for p in self.target_net.parameters():
             p.requires_grad_(False)

@@ -85,7 +85,7 @@ class KFDQNAgent(DQNAgent):
     acting_modules = ("q_net", "guide")
 
     def __init__(self, obs_dim: int, n_actions: int, config: TrainConfig,
-                 rng: np.random.Generator, knowledge: torch.nn.Module) -> None:
+                 rng: np.random.Generator, knowledge: torch.nn.Module, obs_bounds=None) -> None:
         ablations = set(config.ablations)
         self.use_hyas = "no-hyas" not in ablations
         self.use_hyl = "no-hyl" not in ablations
@@ -108,7 +108,8 @@ class KFDQNAgent(DQNAgent):
         self.n_rules = int(self.guide.theta.shape[1])
         self.cache_firing = (not config.learn_memberships) and _firing_matches(self.guide, obs_dim)
         extra = ({"zeta": self.n_rules, "af": (2, np.int64)} if self.cache_firing else None)
-        super().__init__(obs_dim, n_actions, config, rng, buffer_extra_dims=extra)
+        super().__init__(obs_dim, n_actions, config, rng, buffer_extra_dims=extra,
+                         obs_bounds=obs_bounds)
         self.stage = "guided"
         self.m = config.m_start
         # One-slot cache: (observation array, ζ(obs), kf_θ(obs)).

@@ -16,7 +16,7 @@ import torch
 from torch.nn import functional as F
 
 from kfdqn.agents.base import Agent, obs_tensor
-from kfdqn.agents.networks import mlp
+from kfdqn.agents.networks import policy_network
 from kfdqn.training.config import TrainConfig
 
 _INITIAL_CAPACITY = 1024
@@ -62,11 +62,12 @@ class _PolicyAgent(Agent):
     acting_modules = ("policy",)
 
     def __init__(self, obs_dim: int, n_actions: int, config: TrainConfig,
-                 rng: np.random.Generator) -> None:
+                 rng: np.random.Generator, obs_bounds=None) -> None:
         super().__init__(rng)
+        self.obs_bounds = obs_bounds if config.normalize_obs else None
         self.config = config
         self.n_actions = n_actions
-        self.policy = mlp(obs_dim, n_actions, list(config.net_arch))
+        self.policy = policy_network(obs_dim, n_actions, list(config.net_arch), self.obs_bounds)
         self.episode_buffer = _EpisodeBuffer(obs_dim)
         self.env_steps = 0
 
@@ -101,8 +102,8 @@ class _PolicyAgent(Agent):
 class ReinforceAgent(_PolicyAgent):
     """REINFORCE: loss = −Σ_t log π(a_t|s_t) G_t over the episode."""
 
-    def __init__(self, obs_dim, n_actions, config, rng) -> None:
-        super().__init__(obs_dim, n_actions, config, rng)
+    def __init__(self, obs_dim, n_actions, config, rng, obs_bounds=None) -> None:
+        super().__init__(obs_dim, n_actions, config, rng, obs_bounds)
         self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.learning_rate,
                                           fused=True)
 
@@ -135,9 +136,9 @@ class ActorCriticAgent(_PolicyAgent):
     """Actor-Critic: δ = r + γ(1 − done)V(s') − V(s); actor loss −mean log π(a|s)·δ
     (δ detached), critic loss mean ½δ²; one Adam with a group per network."""
 
-    def __init__(self, obs_dim, n_actions, config, rng) -> None:
-        super().__init__(obs_dim, n_actions, config, rng)
-        self.value = mlp(obs_dim, 1, list(config.net_arch))
+    def __init__(self, obs_dim, n_actions, config, rng, obs_bounds=None) -> None:
+        super().__init__(obs_dim, n_actions, config, rng, obs_bounds)
+        self.value = policy_network(obs_dim, 1, list(config.net_arch), self.obs_bounds)
         self.optimizer = torch.optim.Adam([
             {"params": self.policy.parameters(), "lr": config.learning_rate},
             {"params": self.value.parameters(), "lr": config.critic_learning_rate},

@@ -67,6 +67,10 @@ class TrainConfig:
     net_arch: list[int] = field(default_factory=lambda: [128])
     """Hidden layer sizes of the Q-network (and of the policy / value networks)."""
 
+    normalize_obs: bool = False
+    """Scale the networks' input to [-1, 1] by the observation space's finite bounds
+    (the paper feeds raw observations). The knowledge always reads raw observations."""
+
     learning_rate: float = 2e-3
     """Adam step size of the Q-network (policy network for reinforce/actor-critic)."""
 

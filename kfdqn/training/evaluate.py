@@ -39,6 +39,7 @@ def load_agent(run_dir: Path):
         compile_rules,
         env_spaces,
         load_rules,
+        obs_bounds,
     )
 
     run_dir = Path(run_dir)
@@ -52,9 +53,11 @@ def load_agent(run_dir: Path):
     if config.algo == "kfdqn":
         tree = load_rules(run_dir / RULES_NAME, env)
         knowledge = compile_rules(tree, n_actions, obs_dim, config)
+    bounds = obs_bounds(env)
     env.close()
     torch.set_num_threads(1)
-    agent = build_agent(config, obs_dim, n_actions, np.random.default_rng(0), knowledge)
+    agent = build_agent(config, obs_dim, n_actions, np.random.default_rng(0), knowledge,
+                        bounds)
     payload = load_checkpoint(run_dir / CHECKPOINT_DIR)
     try:
         agent.load_acting_state(payload["agent"])

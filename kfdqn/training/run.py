@@ -61,6 +61,12 @@ def env_spaces(env) -> tuple[int, int]:
     return int(obs_space.shape[0]), int(action_space.n)
 
 
+def obs_bounds(env) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of the env's observation space."""
+    return (np.asarray(env.observation_space.low, dtype=np.float32),
+            np.asarray(env.observation_space.high, dtype=np.float32))
+
+
 def load_rules(rules_path: Path, env):
     """Check the rule file against the env's spaces (raises DiagnosticsError with the
     diagnostics before any training) and compile it."""
@@ -194,7 +200,8 @@ def train(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: b
 
         torch.manual_seed(config.seed)
         agent_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 1]))
-        agent = build_agent(config, obs_dim, n_actions, agent_rng, knowledge)
+        agent = build_agent(config, obs_dim, n_actions, agent_rng, knowledge,
+                            obs_bounds(env))
 
         checkpoints = out_dir / CHECKPOINT_DIR
         metrics_path = out_dir / METRICS_NAME
