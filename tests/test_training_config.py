@@ -76,4 +76,4 @@ def test_normalize_obs_scales_the_network_input_only():
 
     scale = ObsScale(np.array([-1.2, -0.07, -np.inf]), np.array([0.6, 0.07, np.inf]))
     out = scale(torch.tensor([[-1.2, 0.07, 5.0], [0.6, 0.0, -3.0]]))
-    assert out.tolist() == pytest.approx([[-1.0, 1.0, 5.0], [1.0, 0.0, -3.0]])
+    assert out.flatten().tolist() == pytest.approx([-1.0, 1.0, 5.0, 1.0, 0.0, -3.0])
