@@ -115,6 +115,10 @@ class KFDQNAgent(DQNAgent):
         # One-slot cache: (observation array, ζ(obs), kf_θ(obs)).
         self._slot: tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None] = (
             None, None, None)
+        # θ⁻ᵀ as one long-lived view (autograd routes its gradient to θ⁻), and the running
+        # sums of the Q loss and the knowledge loss of the episode.
+        self._learner_theta_T = self.learner.theta.t()
+        self._loss_sums_2 = torch.zeros(2)
         # A numpy view of θ: `load_state_dict` copies into θ in place, so it stays valid.
         self._theta_np = self.guide.theta.detach().numpy()
 
@@ -144,6 +148,10 @@ class KFDQNAgent(DQNAgent):
             self.m = c.m_end + (c.m_start - c.m_end) * math.exp(-i)
 
     def end_episode(self) -> dict[str, Any]:
+        q_sum, knowledge_sum = self._loss_sums_2.tolist()
+        self._loss_sums_2.zero_()
+        self._loss_sum = torch.tensor(q_sum)
+        self._knowledge_loss_sum = knowledge_sum
         if self.update_knowledge and (self.episode + 1) % self.config.knowledge_sync == 0:
             self.sync_knowledge()
         return {
@@ -177,7 +185,7 @@ class KFDQNAgent(DQNAgent):
         if obs is cached_obs and zeta_R is not None and scores_A is not None:
             return zeta_R, scores_A
         with torch.no_grad():
-            zeta_R = self.guide.zeta(obs_tensor(obs))[0].numpy().copy()
+            zeta_R = self.guide.zeta(obs_tensor(obs)).numpy()[0]  # a fresh tensor: no copy
         scores_A = self._theta_np @ zeta_R
         self._slot = (obs, zeta_R, scores_A)
         return zeta_R, scores_A
@@ -191,7 +199,7 @@ class KFDQNAgent(DQNAgent):
 
     def _q_values_A(self, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            return self.q_net(obs_tensor(obs))[0].numpy()
+            return self.q_net(obs_tensor(obs)).numpy()[0]
 
     # -- acting ---------------------------------------------------------------------------
     def act(self, obs: np.ndarray) -> int:
@@ -239,17 +247,19 @@ class KFDQNAgent(DQNAgent):
             # so this is exactly two separate gradient steps).
             knowledge_loss = F.cross_entropy(self._learner_logits(batch), batch["action"])
             self._step(q_loss + knowledge_loss)
-            self._knowledge_loss_sum += knowledge_loss.detach()
+            with torch.no_grad():  # one op for both running sums
+                self._loss_sums_2.add_(torch.stack((q_loss, knowledge_loss)))
             self._knowledge_loss_count += 1
         else:
             self._step(q_loss)
-        self._loss_sum += q_loss.detach()
+            with torch.no_grad():
+                self._loss_sums_2[0] += q_loss
         self._loss_count += 1
 
     def _learner_logits(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """score_scale · kf_θ⁻(s) for the batch (from the cached ζ(s) when it is valid)."""
         if self.cache_firing:
-            logits_BA = torch.mm(batch["zeta"], self.learner.theta.t())
+            logits_BA = torch.mm(batch["zeta"], self._learner_theta_T)
         else:
             logits_BA = self.learner(batch["obs"])
         return logits_BA if self.score_scale == 1.0 else self.score_scale * logits_BA
