@@ -29,6 +29,8 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # Markdown mode reflows the commands' wrapped docstrings into paragraphs.
+    rich_markup_mode="markdown",
 )
 
 # Every command module; each defines register(app).
