@@ -507,3 +507,11 @@ def test_moving_a_bound_module_to_float64_keeps_it_right() -> None:
     with torch.no_grad():
         assert knowledge(obs).dtype == torch.float64
         assert torch.allclose(knowledge(obs), native(obs), atol=1e-6, rtol=0)
+
+
+def test_compiler_accepts_exactly_the_or_options_lint_accepts():
+    # A file that lints clean must compile, and lint must reject what the compiler would.
+    from kfdqn.dsl.analysis import OPTIONS
+    from kfdqn.fuzzy.spec import OR_SPELLINGS
+
+    assert set(OR_SPELLINGS) == set(OPTIONS["or"])

@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from kfdqn.dsl import ast
-from kfdqn.fuzzy.spec import DEFAULT_OR, OR_SPELLINGS, membership_params
+from kfdqn.fuzzy.spec import DEFAULT_OR, membership_params
 
 # The hedges as the language defines them (kept apart from the compiler's table).
 HEDGE_EXPONENT = {"very": 2.0, "somewhat": 0.5}
@@ -146,7 +146,7 @@ def evaluate(
     or_mode = DEFAULT_OR
     for option in tree.options:
         if option.name.text.lower() == "or":
-            or_mode = OR_SPELLINGS[option.value.text.lower()]
+            or_mode = option.value.text.lower()
 
     inputs = {i.name.text: i for i in tree.inputs}
     x_of = {name: feature(i.expr, obs) for name, i in inputs.items()}

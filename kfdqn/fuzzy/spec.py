@@ -35,16 +35,9 @@ DEFAULT_OR: OrMode = "probsum"
 the product AND (so De Morgan's laws hold exactly) and smooth everywhere, which matters
 when membership parameters are learned."""
 
-OR_SPELLINGS: dict[str, OrMode] = {
-    "probsum": "probsum",
-    "prob_sum": "probsum",
-    "probabilistic": "probsum",
-    "probabilistic_sum": "probsum",
-    "probor": "probsum",
-    "max": "max",
-    "maximum": "max",
-}
-"""Accepted values of `option or = ...` (case-insensitive)."""
+OR_SPELLINGS: tuple[OrMode, ...] = ("probsum", "max")
+"""Accepted values of `option or = ...` (case-insensitive): the same ones lint accepts
+(kfdqn.dsl.analysis.OPTIONS), so a file that lints clean always compiles."""
 
 HEDGE_EXPONENT: dict[str, float] = {"very": 2.0, "somewhat": 0.5}
 """Hedges are powers of the membership: very = mu^2, somewhat = sqrt(mu). A chain of
@@ -240,7 +233,7 @@ def _or_mode(tree: ast.KnowledgeFile) -> OrMode:
                     f"unknown value '{option.value.text}' for option or",
                     hint="use 'option or = probsum' or 'option or = max'",
                 )
-            mode = OR_SPELLINGS[spelled]
+            mode = spelled  # type: ignore[assignment]
     return mode
 
 
