@@ -39,22 +39,12 @@ def _describe(error: BaseException) -> tuple[str, str | None]:
     return f"{type(error).__name__}: {error}", detail
 
 
-def quiet_env_warnings() -> None:
-    """Gymnasium warns that CartPole-v0 / MountainCar-v0 are out of date each time one
-    is made; the paper's envs are chosen on purpose and the bench already showed the
-    warning once, so workers do not repeat it for every run."""
-    import warnings
-
-    warnings.filterwarnings("ignore", message=r".*is out of date.*")
-
-
 def _init_worker() -> None:
     # Several jobs share the machine's cores; one thread each avoids oversubscription.
     # Set before torch is first imported (the job itself also calls
     # torch.set_num_threads(1)), so a worker starts without paying torch's import.
     for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[name] = "1"
-    quiet_env_warnings()
     # Ctrl-C reaches the whole process group; the parent decides and terminates the
     # workers (train() keeps checkpoints atomic and cuts a torn metrics line on resume),
     # so workers ignore it rather than each printing a traceback.
@@ -111,7 +101,6 @@ def run_local(jobs: Sequence[RunJob], job_fn: JobFunction, workers: int,
 
 def _call_job(job_fn: JobFunction, job: RunJob) -> dict[str, Any]:
     """The Ray task: a plain function, so that `job_fn` may be any picklable callable."""
-    quiet_env_warnings()
     return job_fn(job)
 
 

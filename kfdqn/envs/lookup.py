@@ -19,6 +19,7 @@ import importlib
 import inspect
 import os
 import sys
+import warnings
 from typing import Any
 
 import gymnasium
@@ -59,7 +60,12 @@ def _unknown(env_id: str, why: str | None = None) -> UnknownEnvError:
 
 def _make_registered(env_id: str, render_mode: str | None, kwargs: dict[str, Any]):
     try:
-        return gymnasium.make(env_id, render_mode=render_mode, **kwargs)
+        with warnings.catch_warnings():
+            # Gymnasium warns on every make that an older version (CartPole-v0,
+            # MountainCar-v0) is out of date. The id was named explicitly — the paper's
+            # experiments use v0 on purpose — so the warning is noise here.
+            warnings.filterwarnings("ignore", message=r".*is out of date.*")
+            return gymnasium.make(env_id, render_mode=render_mode, **kwargs)
     except gymnasium.error.DependencyNotInstalled as error:
         raise UnknownEnvError(
             f"env {env_id!r} needs a package that is not installed: {error}",
