@@ -92,7 +92,7 @@ def report(results: list[dict], rounds: int, steps: int, load: tuple) -> str:
         "",
         f"Command: `.venv/bin/python benchmarks/robot_env_speed.py --rounds {rounds} "
         f"--steps {steps}`",
-        f"Date: {dt.datetime.now(dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}; "
+        f"Date: {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}; "
         f"load average at start {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} "
         "(other jobs share the cores: judge by CPU time).",
         "",

@@ -6,10 +6,10 @@ instance (skipped when Ray, the optional extra `kfdqn[ray]`, is not installed)."
 from __future__ import annotations
 
 import json
+import tomllib
 from pathlib import Path
 
 import pytest
-import tomllib
 
 from kfdqn.cli.app import main
 

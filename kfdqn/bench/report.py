@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import platform
-import tempfile
 from collections.abc import Sequence
 from importlib import metadata
 from pathlib import Path
@@ -12,9 +11,9 @@ from typing import Any
 
 import numpy as np
 
+from kfdqn.atomic import atomic_write_json, atomic_write_text
 from kfdqn.bench.collect import RunRecord
 from kfdqn.bench.plan import ABLATIONS
-from kfdqn.bench.worker import write_json_atomic
 from kfdqn.metrics.log import has_success_signal, returns_of, successes_of
 from kfdqn.metrics.presets import MetricSpec
 
@@ -235,8 +234,8 @@ def write_results(out_dir: Path, *, settings: dict[str, Any], spec: MetricSpec,
         "runs": [_run_entry(r) for runs in groups.values() for r in runs],
         "plots": [p.name for p in plot_paths],
     }
-    write_json_atomic(out_dir / "results.json", _json_safe(results))
-    _write_text_atomic(out_dir / "results.md", render_markdown(results, spec))
+    atomic_write_json(out_dir / "results.json", _json_safe(results))
+    atomic_write_text(out_dir / "results.md", render_markdown(results, spec))
     return results
 
 
@@ -314,12 +313,4 @@ def render_markdown(results: dict[str, Any], spec: MetricSpec) -> str:
     return "\n".join(lines)
 
 
-def _write_text_atomic(path: Path, text: str) -> None:
-    handle, temp_name = tempfile.mkstemp(prefix=f".{path.name}-", dir=path.parent)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            stream.write(text)
-        os.replace(temp_name, path)
-    finally:
-        if os.path.exists(temp_name):
-            os.unlink(temp_name)
+

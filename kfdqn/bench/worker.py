@@ -15,13 +15,12 @@ one that was killed before its first checkpoint.
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
+from kfdqn.atomic import atomic_write_json, atomic_write_text
 from kfdqn.bench.plan import KNOWLEDGE, RunJob
 from kfdqn.errors import UsageError
 
@@ -31,18 +30,10 @@ METRICS_FILE = "metrics.jsonl"
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
-    """Write JSON via a temp file in the same dir and os.replace, so a killed process
-    never leaves a half-written file that reads as finished."""
+    """Write JSON atomically (creating the folder), so a killed process never leaves a
+    half-written file that reads as finished."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temp_name = tempfile.mkstemp(prefix=f".{path.name}-", dir=path.parent)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            json.dump(data, stream, indent=2, sort_keys=True)
-            stream.write("\n")
-        os.replace(temp_name, path)
-    finally:
-        if os.path.exists(temp_name):
-            os.unlink(temp_name)
+    atomic_write_json(path, data)
 
 
 def read_json(path: Path) -> Any:
@@ -213,12 +204,4 @@ def _as_metrics_records(played: list[dict], seconds: float) -> list[dict]:
 
 
 def _write_lines_atomic(path: Path, records: list[dict]) -> None:
-    handle, temp_name = tempfile.mkstemp(prefix=f".{path.name}-", dir=path.parent)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            for record in records:
-                stream.write(json.dumps(record) + "\n")
-        os.replace(temp_name, path)
-    finally:
-        if os.path.exists(temp_name):
-            os.unlink(temp_name)
+    atomic_write_text(path, "".join(json.dumps(record) + "\n" for record in records))

@@ -9,15 +9,13 @@ the exit code is 1 when some file would change. Paths rewritten go to stdout.
 
 from __future__ import annotations
 
-import contextlib
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
+from kfdqn.atomic import atomic_write_text
 from kfdqn.errors import KfdqnError, UnreadableFileError
 
 
@@ -38,20 +36,6 @@ def format_text(text: str, filename: str):
         )
     return new, []
 
-
-def write_atomically(path: Path, text: str) -> None:
-    directory = path.parent
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as handle:
-            handle.write(text)
-        with contextlib.suppress(OSError):  # keep the file's permissions where we can
-            os.chmod(tmp, path.stat().st_mode & 0o7777)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def fmt(
@@ -90,7 +74,7 @@ def fmt(
         if check:
             sys.stderr.write(f"would reformat {path}\n")
         else:
-            write_atomically(path, new)
+            atomic_write_text(path, new)
             sys.stdout.write(f"{path}\n")
     verb = "would reformat" if check else "reformatted"
     sys.stderr.write(f"{verb} {changed} of {len(paths)} file{'s' * (len(paths) != 1)}\n")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from kfdqn.atomic import atomic_write_bytes
 from kfdqn.errors import KfdqnError
 
 
@@ -21,8 +22,6 @@ def backup_path(path: Path) -> Path:
 def write_atomic(path: Path, text: str, backup: bool = False) -> Path | None:
     """Write `text` (UTF-8, line ends as given) to `path` atomically. With `backup`, the
     current file is first copied to `PATH.bak` (atomically too); return that path."""
-    from kfdqn.training.checkpoint import atomic_write_bytes
-
     path = Path(path)
     if path.is_dir():
         raise WriteError(f"{path} is a directory", hint="name a file to write")

@@ -9,12 +9,11 @@ leaves half a file). Membership pictures need no torch; the surface does.
 from __future__ import annotations
 
 import difflib
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from kfdqn.atomic import atomic_open
 from kfdqn.dsl import ast
 from kfdqn.errors import KfdqnError
 from kfdqn.fuzzy.reference import membership
@@ -107,14 +106,8 @@ def _atomic_png(fig, out: Path) -> Path:
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
         raise PlotInputError(f"cannot write {out}: folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=folder)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", dpi=DPI)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(out) as handle:
+        fig.savefig(handle, format="png", dpi=DPI)
     return out
 
 

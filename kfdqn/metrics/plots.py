@@ -9,13 +9,12 @@ and every seed as a dot, so a reader sees the spread, never one run.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from kfdqn.atomic import atomic_open
 from kfdqn.metrics.aggregate import curve_band, spread
 from kfdqn.metrics.episodes import moving_average
 
@@ -32,14 +31,10 @@ def _pyplot():
 def _save(figure, path: Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temp_name = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=".png", dir=path.parent)
-    os.close(handle)
     try:
-        figure.savefig(temp_name, format="png", dpi=110, bbox_inches="tight")
-        os.replace(temp_name, path)
+        with atomic_open(path) as handle:
+            figure.savefig(handle, format="png", dpi=110, bbox_inches="tight")
     finally:
-        if os.path.exists(temp_name):
-            os.unlink(temp_name)
         _pyplot().close(figure)
     return path
 

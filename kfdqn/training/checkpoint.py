@@ -10,13 +10,12 @@ leaves either the old or the new checkpoint, never half of one.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from kfdqn.atomic import atomic_open
 from kfdqn.errors import KfdqnError
 
 CHECKPOINT_NAME = "last.pt"
@@ -27,39 +26,13 @@ class CheckpointError(KfdqnError):
     """A run directory has no usable checkpoint."""
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
-
-
 def save_checkpoint(directory: Path, payload: dict[str, Any]) -> Path:
     """Write `payload` as `directory/last.pt`, atomically; return the path."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / CHECKPOINT_NAME
-    fd, tmp = tempfile.mkstemp(prefix=".last.", suffix=".pt.tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            torch.save({"format": FORMAT_VERSION, **payload}, handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path) as handle:
+        torch.save({"format": FORMAT_VERSION, **payload}, handle)
     return path
 
 

@@ -20,12 +20,11 @@ from typing import Any
 
 import numpy as np
 
+from kfdqn.atomic import atomic_write_bytes, atomic_write_text
 from kfdqn.errors import ConfigError, KfdqnError, UsageError
 from kfdqn.training.checkpoint import (
     CHECKPOINT_NAME,
     CheckpointError,
-    atomic_write_bytes,
-    atomic_write_text,
     load_checkpoint,
     save_checkpoint,
 )
