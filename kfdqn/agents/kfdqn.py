@@ -17,11 +17,18 @@ guide's θ changes only at a sync. So ζ is computed once per env step (for s'; 
 next step's s), and the replay buffer keeps, per transition, ζ(s) and the knowledge's
 actions (a_f(s), a_f(s')) under the current θ, recomputed for the whole buffer at each
 sync. An update then needs no knowledge evaluation for a_f, and the knowledge step
-(eq. 13) is a cross-entropy on ζ(s)·θ⁻ᵀ, back-propagated in the Q-loss's backward pass
-and stepped by the same Adam (the losses share no parameter, so this equals two
-separate optimisers). This is the same computation as
+(eq. 13) is a cross-entropy on ζ(s)·θ⁻ᵀ stepped by the same Adam (the losses share no
+parameter, so this equals two separate optimisers). Its gradient is written out with
+the very kernels autograd would run (`_set_knowledge_grad`; bit for bit the same), as
+the graph's per-node cost was most of that step. This is the same computation as
 evaluating the modules on every batch; with learned memberships (ζ changes) the
-modules are evaluated in full instead.
+modules are evaluated in full instead, and the knowledge loss goes through the Q-loss's
+backward pass.
+
+Per env step, ζ(s') comes from `FuzzyKnowledge.zeta_one` (numpy in, numpy out, the same
+numbers as `zeta`) and the HYL target's Q_ω(s') runs a plain MLP's ops without the
+module calls. Every shortcut here gives exactly the numbers of the computation it
+replaces (tests/test_training_kfdqn_fast_paths.py), so a run's metrics do not change.
 
 The knowledge's softmax is softmax(score_scale · scores), as `FuzzyKnowledge.probs`;
 a_f = argmax of the scores (softmax with a positive scale keeps the argmax; ties go to
@@ -46,9 +53,10 @@ from kfdqn.training.config import TrainConfig
 def hyl_target(reward_B: torch.Tensor, discount_B: torch.Tensor, target_next_BA: torch.Tensor,
                online_next_BA: torch.Tensor, af_next_B: torch.Tensor, m: float) -> torch.Tensor:
     """Eq. 18: r + γ(1 − done)·[m·max_a' Q_ω⁻(s', a') + (1 − m)·Q_ω(s', a_f(s'))],
-    with `discount_B` = γ(1 − done)."""
+    with `discount_B` = γ(1 − done); `af_next_B` is [B] or [B, 1]."""
     greedy_B = target_next_BA.amax(dim=1)
-    guided_B = online_next_BA.gather(1, af_next_B.view(-1, 1)).view(-1)
+    af_next_B1 = af_next_B if af_next_B.dim() == 2 else af_next_B.view(-1, 1)
+    guided_B = online_next_BA.gather(1, af_next_B1).view(-1)
     # lerp(guided, greedy, m) = m·greedy + (1 − m)·guided
     return torch.addcmul(reward_B, discount_B, torch.lerp(guided_B, greedy_B, m))
 
@@ -68,11 +76,22 @@ def hybrid_action(scores_A: np.ndarray, q_A: np.ndarray, score_scale: float, h1:
                   h2: float) -> int:
     """Eq. 16 for one state: argmax(h1·softmax(score_scale·kf) + h2·softmax(Q)), ties to
     the lowest index. Plain Python: for a handful of actions it beats array calls."""
-    k_A = [score_scale * v for v in scores_A.tolist()]
+    k_A = scores_A.tolist()
+    if score_scale != 1.0:  # x·1.0 is x exactly: skip it
+        k_A = [score_scale * v for v in k_A]
     q = q_A.tolist()
+    exp = math.exp
+    if len(k_A) == 2 and len(q) == 2:
+        # Two actions (CartPole): the same float operations as below, unrolled.
+        (k0, k1), (q0, q1) = k_A, q
+        k_top, q_top = max(k0, k1), max(q0, q1)
+        k0, k1 = exp(k0 - k_top), exp(k1 - k_top)
+        q0, q1 = exp(q0 - q_top), exp(q1 - q_top)
+        k_weight, q_weight = h1 / (k0 + k1), h2 / (q0 + q1)
+        return 1 if k_weight * k1 + q_weight * q1 > k_weight * k0 + q_weight * q0 else 0
     k_top, q_top = max(k_A), max(q)
-    k_exp = [math.exp(v - k_top) for v in k_A]
-    q_exp = [math.exp(v - q_top) for v in q]
+    k_exp = [exp(v - k_top) for v in k_A]
+    q_exp = [exp(v - q_top) for v in q]
     k_weight, q_weight = h1 / sum(k_exp), h2 / sum(q_exp)
     mixed = [k_weight * a + q_weight * b for a, b in zip(k_exp, q_exp, strict=True)]
     return mixed.index(max(mixed))
@@ -112,15 +131,36 @@ class KFDQNAgent(DQNAgent):
                          obs_bounds=obs_bounds)
         self.stage = "guided"
         self.m = config.m_start
-        # One-slot cache: (observation array, ζ(obs), kf_θ(obs)).
-        self._slot: tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None] = (
-            None, None, None)
+        # One-slot cache: (observation array, (ζ(obs), kf_θ(obs), a_f(obs))), or None.
+        self._slot: tuple[np.ndarray, tuple[np.ndarray, np.ndarray, int]] | None = None
         # θ⁻ᵀ as one long-lived view (autograd routes its gradient to θ⁻), and the running
         # sums of the Q loss and the knowledge loss of the episode.
         self._learner_theta_T = self.learner.theta.t()
         self._loss_sums_2 = torch.zeros(2)
         # A numpy view of θ: `load_state_dict` copies into θ in place, so it stays valid.
         self._theta_np = self.guide.theta.detach().numpy()
+        # ζ of one numpy observation (FuzzyKnowledge has it; other modules use `zeta`).
+        self._zeta_one = getattr(self.guide, "zeta_one", None)
+        # Eq. 13's gradient by hand (`_set_knowledge_grad`) when θ⁻ is the only learned
+        # knowledge parameter and ζ(s) comes from the buffer.
+        learned = [p for p in self.learner.parameters() if p.requires_grad]
+        self._explicit_knowledge_grad = (
+            self.update_knowledge and self.cache_firing and len(learned) == 1
+            and learned[0] is self.learner.theta)
+        # Row a: the gradient of the batch-mean nll_loss w.r.t. one row of log-probs
+        # whose target is a; −(1/B) computed as the kernel does, in the loss's dtype.
+        dtype = self.learner.theta.dtype
+        self._nll_grad_AA = torch.zeros((n_actions, n_actions), dtype=dtype)
+        self._nll_grad_AA.fill_diagonal_(float(-(torch.ones((), dtype=dtype)
+                                                 / torch.tensor(float(config.batch_size),
+                                                                dtype=dtype))))
+        # The layers of Q_ω, when it is a plain MLP, to run its no-grad forward on s'
+        # without the module-call overhead (the same ops, see `_q_next_online`).
+        self._q_layers = _plain_layers(self.q_net)
+        self._af_next_view: tuple[torch.Tensor, torch.Tensor] | None = None
+        self._learner_theta = self.learner.theta  # a module attribute lookup per use
+        self._learner_theta_T_data = self.learner.theta.detach().t()
+        self._af_pair = np.zeros(2, dtype=np.int64)  # the row written to the af column
 
     def _make_optimizer(self) -> torch.optim.Optimizer:
         # One Adam with a group per module: Adam is per-parameter, so this is the same
@@ -166,7 +206,7 @@ class KFDQNAgent(DQNAgent):
         then bring every cached a_f up to date with the new θ."""
         self.guide.load_state_dict(self.learner.state_dict())
         self._theta_np = self.guide.theta.detach().numpy()
-        self._slot = (None, None, None)
+        self._slot = None
         if self.cache_firing and self.buffer.size:
             with torch.no_grad():
                 theta_T = self.guide.theta.T
@@ -177,18 +217,23 @@ class KFDQNAgent(DQNAgent):
                 af_N2[:, 1] = (self.guide.zeta(next_obs_ND) @ theta_T).argmax(dim=1).numpy()
 
     # -- knowledge evaluation ---------------------------------------------------------
-    def _knowledge_of(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(ζ(obs), kf_θ(obs)) for one observation, as numpy. One slot of cache keyed by
-        the array's identity: the s' of a step is the s of the next (the loop owns
-        these arrays and never mutates them), so ζ is computed once per env step."""
-        cached_obs, zeta_R, scores_A = self._slot
-        if obs is cached_obs and zeta_R is not None and scores_A is not None:
-            return zeta_R, scores_A
-        with torch.no_grad():
-            zeta_R = self.guide.zeta(obs_tensor(obs)).numpy()[0]  # a fresh tensor: no copy
+    def _knowledge_of(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """(ζ(obs), kf_θ(obs), a_f(obs)) for one observation, as numpy / int. One slot
+        of cache keyed by the array's identity: the s' of a step is the s of the next
+        (the loop owns these arrays and never mutates them), so ζ is computed once per
+        env step."""
+        slot = self._slot
+        if slot is not None and obs is slot[0]:
+            return slot[1]
+        if self._zeta_one is not None:
+            zeta_R = self._zeta_one(obs)  # a fresh array: no copy
+        else:
+            with torch.no_grad():
+                zeta_R = self.guide.zeta(obs_tensor(obs)).numpy()[0]
         scores_A = self._theta_np @ zeta_R
-        self._slot = (obs, zeta_R, scores_A)
-        return zeta_R, scores_A
+        knowledge = (zeta_R, scores_A, int(scores_A.argmax()))
+        self._slot = (obs, knowledge)
+        return knowledge
 
     def _guide_scores_A(self, obs: np.ndarray) -> np.ndarray:
         """kf_θ(obs) for one observation, as numpy (single-row work is cheaper there)."""
@@ -206,8 +251,11 @@ class KFDQNAgent(DQNAgent):
         if self.stage == "hybrid" and not self.use_hyas:
             return DQNAgent.act(self, obs)
         p = self.rng.random()
-        scores_A = self._guide_scores_A(obs)
-        af = int(scores_A.argmax())
+        if self.cache_firing:
+            _, scores_A, af = self._knowledge_of(obs)
+        else:
+            scores_A = self._guide_scores_A(obs)
+            af = int(scores_A.argmax())
         if p < self.config.hyas_eps or self.stage == "guided":  # Algorithm 1, lines 1–5
             return af
         return hybrid_action(scores_A, self._q_values_A(obs), self.score_scale,  # line 7
@@ -228,9 +276,11 @@ class KFDQNAgent(DQNAgent):
     def _extra_columns(self, obs: np.ndarray, next_obs: np.ndarray) -> dict[str, np.ndarray]:
         if not self.cache_firing:
             return {}
-        zeta_R, scores_A = self._knowledge_of(obs)
-        next_scores_A = self._knowledge_of(next_obs)[1]
-        return {"zeta": zeta_R, "af": (int(scores_A.argmax()), int(next_scores_A.argmax()))}
+        zeta_R, _, af = self._knowledge_of(obs)
+        af_pair = self._af_pair  # copied into the buffer by `add`
+        af_pair[0] = af
+        af_pair[1] = self._knowledge_of(next_obs)[2]
+        return {"zeta": zeta_R, "af": af_pair}
 
     def _knowledge_actions(self, batch: dict[str, torch.Tensor], which: str) -> torch.Tensor:
         """a_f of the batch's s (`which="obs"`) or s' (`"next_obs"`) under the guide's θ."""
@@ -239,10 +289,28 @@ class KFDQNAgent(DQNAgent):
         with torch.no_grad():
             return self.guide(batch[which]).argmax(dim=1)
 
+    def _af_next_index(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """a_f(s') of the batch, as a [B, 1] view of the cached column when there is
+        one (the buffer fills the same batch tensors on every sample, so the view is
+        made once)."""
+        if not self.cache_firing:
+            return self._knowledge_actions(batch, "next_obs")
+        af_B2 = batch["af"]
+        cached = self._af_next_view
+        if cached is None or cached[0] is not af_B2:
+            cached = self._af_next_view = (af_B2, af_B2[:, 1:2])
+        return cached[1]
+
     def update(self) -> None:
         batch = self.buffer.sample(self.rng)
         q_loss = self.q_loss(batch)
-        if self.update_knowledge:
+        if self._explicit_knowledge_grad:
+            # Eq. 13 on θ⁻ with its gradient written out (see `_set_knowledge_grad`).
+            knowledge_loss = self._step(q_loss, self._set_knowledge_grad, batch)
+            # one op for both running sums (knowledge_loss carries no graph)
+            self._loss_sums_2.add_(torch.stack((q_loss.detach(), knowledge_loss)))
+            self._knowledge_loss_count += 1
+        elif self.update_knowledge:
             # Eq. 13 on θ⁻ in the same backward pass (the two losses share no parameter,
             # so this is exactly two separate gradient steps).
             knowledge_loss = F.cross_entropy(self._learner_logits(batch), batch["action"])
@@ -255,6 +323,31 @@ class KFDQNAgent(DQNAgent):
             with torch.no_grad():
                 self._loss_sums_2[0] += q_loss
         self._loss_count += 1
+
+    def _set_knowledge_grad(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Eq. 13's loss CE(score_scale·ζ(s)·θ⁻ᵀ, a) and its gradient, set as θ⁻.grad.
+
+        The same kernels autograd runs for `F.cross_entropy(mm(ζ, θ⁻ᵀ))` (log_softmax,
+        nll_loss, their backward kernels, and the mm that `mm`'s backward uses for a
+        column-major second operand), called directly: bit for bit the gradient
+        autograd gives, without its per-node cost (this loss has no other use for the
+        graph). Called by `_step` after the Q-loss's backward, before the Adam step."""
+        # No autograd here: θ⁻ᵀ is read through a detached view (same storage and
+        # strides as `_learner_theta_T`, so the same mm), and ζ and the actions carry none.
+        zeta_BR, action_B = batch["zeta"], batch["action"]
+        logits_BA = torch.mm(zeta_BR, self._learner_theta_T_data)
+        if self.score_scale != 1.0:
+            logits_BA = self.score_scale * logits_BA
+        logp_BA = torch.log_softmax(logits_BA, 1)
+        loss = torch._C._nn.nll_loss(logp_BA, action_B, None, 1, -100)  # 1: mean
+        # nll_loss's backward: −1/B at each row's action, +0 elsewhere.
+        grad_BA = self._nll_grad_AA.index_select(0, action_B)
+        grad_BA = torch._log_softmax_backward_data(grad_BA, logp_BA, 1, logp_BA.dtype)
+        if self.score_scale != 1.0:
+            grad_BA = grad_BA * self.score_scale
+        # mm's backward for θ⁻ᵀ (column-major) is (gᵀ·ζ)ᵀ; θ⁻'s grad is its transpose.
+        self._learner_theta.grad = grad_BA.t().mm(zeta_BR)
+        return loss
 
     def _learner_logits(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """score_scale · kf_θ⁻(s) for the batch (from the cached ζ(s) when it is valid)."""
@@ -271,13 +364,23 @@ class KFDQNAgent(DQNAgent):
             return super().q_loss(batch)
         q_BA = self.q_net(batch["obs"])
         with torch.no_grad():
-            q_next_online_BA = self.q_net(batch["next_obs"])  # Q_ω(s', ·), no gradient
-            af_next_B = self._knowledge_actions(batch, "next_obs")
+            q_next_online_BA = self._q_next_online(batch["next_obs"])  # Q_ω(s', ·)
+            af_next_B = self._af_next_index(batch)
             target_B = hyl_target(batch["reward"], batch["discount"],
                                   self.target_net(batch["next_obs"]), q_next_online_BA,
                                   af_next_B, self.m)
         q_sa_B = q_BA.gather(1, batch["action"].view(-1, 1)).squeeze(1)
         return 0.5 * (q_sa_B - target_B).pow(2).mean()
+
+    def _q_next_online(self, next_obs_BD: torch.Tensor) -> torch.Tensor:
+        """Q_ω(s', ·) for the HYL target: `q_net(next_obs)`, for a plain MLP by calling
+        its layers' ops directly (F.linear and relu, exactly what the modules run)."""
+        if self._q_layers is None:
+            return self.q_net(next_obs_BD)
+        x = next_obs_BD
+        for linear in self._q_layers:
+            x = torch.relu(x) if linear is None else F.linear(x, *linear)
+        return x
 
     # -- checkpoints ---------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -289,14 +392,37 @@ class KFDQNAgent(DQNAgent):
     def load_acting_state(self, state: dict[str, Any]) -> None:
         super().load_acting_state(state)
         self._theta_np = self.guide.theta.detach().numpy()
-        self._slot = (None, None, None)
+        self._slot = None
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
         self.guide.load_state_dict(state["guide"])
         self.learner.load_state_dict(state["learner"])
         self._theta_np = self.guide.theta.detach().numpy()
-        self._slot = (None, None, None)
+        self._slot = None
+
+
+def _plain_layers(net: torch.nn.Module) -> list[tuple[torch.Tensor, torch.Tensor] | None] | None:
+    """The layers of an `nn.Sequential` of `nn.Linear` and (not in-place) `nn.ReLU`
+    without hooks, as [(weight, bias), None (ReLU), …]; None for any other network.
+    The parameters are updated in place (optimiser, `load_state_dict`), so holding
+    them stays valid."""
+    if not isinstance(net, torch.nn.Sequential):
+        return None
+    layers: list[tuple[torch.Tensor, torch.Tensor] | None] = []
+    for module in [net, *net]:
+        if (module._forward_hooks or module._forward_pre_hooks
+                or torch.nn.modules.module._global_forward_hooks
+                or torch.nn.modules.module._global_forward_pre_hooks):
+            return None
+    for module in net:
+        if type(module) is torch.nn.Linear and module.bias is not None:
+            layers.append((module.weight, module.bias))
+        elif type(module) is torch.nn.ReLU and not module.inplace:
+            layers.append(None)
+        else:
+            return None
+    return layers
 
 
 def _firing_matches(knowledge: torch.nn.Module, obs_dim: int) -> bool:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -527,11 +528,19 @@ class FuzzyKnowledge(nn.Module):
         files), or None. Rebuilt whenever they change: binding, refresh, `.to()`."""
         self._dtype = self.theta.dtype
         self._fast = None
+        self._fast_one = None
         if self._log_gaussian and not self.learn_memberships and self._obs_dim is not None:
             self._fast = (
                 self._gaussian_x_idx, self._gaussian_c0, self._log_gaussian_Mk,
                 self._post_scale if self._post_affine else None, self._eps,
             )
+            if self._gaussian_c0.device.type == "cpu":
+                self._fast_one = (
+                    self._gaussian_x_idx.numpy().reshape(-1, 1),
+                    self._gaussian_c0.numpy(), self._log_gaussian_Mk,
+                    (self._post_offset, self._post_scale) if self._post_affine else None,
+                    self._eps, self._gaussian_c0.numpy().dtype,
+                )
 
     def _apply(self, fn, *args, **kwargs):
         module = super()._apply(fn, *args, **kwargs)
@@ -581,6 +590,27 @@ class FuzzyKnowledge(nn.Module):
         """Normalised firing strengths `zeta` [B, R], in rule order."""
         obs_BD, single = self._prepare(obs_BD)
         return self._rule_order(self._zeta(self._firing(obs_BD)), single)
+
+    def zeta_one(self, obs_D: np.ndarray) -> np.ndarray:
+        """`zeta` of one observation given as a numpy array [D], as numpy [R] (rule
+        order), bit for bit the values `zeta(obs[None])[0]` gives.
+
+        The agent needs this every env step. For frozen AND-of-gaussians files it runs
+        `_firing_from`'s fast path with fewer calls: the gather, the subtraction and the
+        square are exact IEEE operations, done in numpy; the matrix product, exp, sum
+        and division stay the same torch calls on the same shapes and layouts (their
+        kernels fix the rounding). Anything else takes the general path."""
+        fast = self._fast_one
+        if fast is None or obs_D.shape != (self._obs_dim,):
+            with torch.no_grad():
+                obs_1D = torch.from_numpy(np.asarray(obs_D, dtype=np.float32).reshape(1, -1))
+                return self.zeta(obs_1D).numpy()[0]
+        x_idx_S1, center_S1, Mk_RS, post, eps, dtype = fast
+        diff_S1 = np.asarray(obs_D, dtype=dtype)[x_idx_S1] - center_S1
+        firing_R1 = torch.mm(Mk_RS, torch.from_numpy(diff_S1 * diff_S1)).exp()
+        if post is not None:
+            firing_R1 = torch.addcmul(post[0], firing_R1, post[1])
+        return (firing_R1 / (firing_R1.sum(0, keepdim=True) + eps)).numpy()[:, 0]
 
     def memberships(self, obs_BD: torch.Tensor) -> torch.Tensor:
         """Membership of every (input, set) [B, S], in `set_names` order."""

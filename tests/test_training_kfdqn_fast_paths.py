@@ -1,0 +1,160 @@
+"""KFDQN's per-step shortcuts give exactly (bit for bit) the numbers of the plain
+computations they replace: a run's metrics must not depend on them."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch.nn import functional as F
+
+from kfdqn.agents import build_agent
+from kfdqn.agents.kfdqn import hybrid_action
+from kfdqn.dsl import loads
+from kfdqn.fuzzy import compile_knowledge
+from kfdqn.training.config import default_config
+
+RULES_DIR = Path(__file__).resolve().parents[1] / "rules"
+
+WEIGHTED = """knowledge weighted for CartPole-v0
+input angle = obs[2] in [-0.21, 0.21] {
+    left  = gaussian(-0.1, 0.09)
+    right = gaussian(0.1, 0.09)
+}
+input spin = obs[3] in [-2.0, 2.0] {
+    left  = gaussian(-1.0, 0.85)
+    right = gaussian(1.0, 0.85)
+}
+action push_left = 0
+action push_right = 1
+output {
+    small = 0.0
+    large = 1.0
+    default small
+}
+rule a: IF angle IS left AND spin IS left THEN push_left IS large WITH 0.5
+rule b: IF angle IS right AND spin IS VERY right THEN push_right IS large
+rule c: IF angle IS left AND spin IS right THEN push_right IS large WITH 0.25
+"""
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _knowledge(name: str, n_actions: int, obs_dim: int):
+    text = WEIGHTED if name == "weighted" else (RULES_DIR / name).read_text()
+    return compile_knowledge(loads(text), n_actions=n_actions, obs_dim=obs_dim)
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize(("name", "n_actions", "obs_dim", "scale"), [
+    ("cartpole.kfr", 2, 4, [2.4, 2.0, 0.21, 2.0]),
+    ("mountaincar.kfr", 3, 2, [1.2, 0.07]),
+    ("weighted", 2, 4, [2.4, 2.0, 0.21, 2.0]),
+])
+def test_zeta_one_equals_the_batched_zeta_bit_for_bit(name, n_actions, obs_dim, scale):
+    knowledge = _knowledge(name, n_actions, obs_dim)
+    assert knowledge._fast_one is not None  # the shortcut is what is tested here
+    rng = np.random.default_rng(0)
+    obs_ND = (rng.uniform(-1.5, 1.5, size=(2000, obs_dim)) * np.array(scale)).astype(np.float32)
+    with torch.no_grad():
+        for obs in obs_ND:
+            plain = knowledge.zeta(torch.from_numpy(obs.reshape(1, -1))).numpy()[0]
+            assert _same_bits(knowledge.zeta_one(obs), plain)
+
+
+def _agent(score_scale: float = 1.0):
+    config = default_config("CartPole-v0", "kfdqn")
+    config.learning_starts = 32
+    config.batch_size = 24
+    knowledge = compile_knowledge(loads((RULES_DIR / "cartpole.kfr").read_text()),
+                                  n_actions=2, obs_dim=4, score_scale=score_scale)
+    torch.manual_seed(0)
+    agent = build_agent(config, 4, 2, np.random.default_rng(0), knowledge)
+    obs = np.random.default_rng(1).normal(size=(80, 4)).astype(np.float32) * 0.3
+    for i in range(79):
+        agent.observe(obs[i], i % 2, 1.0, obs[i + 1], False, False)
+    return agent
+
+
+@pytest.mark.parametrize("score_scale", [1.0, 2.5])
+def test_hand_written_knowledge_gradient_equals_autograds_bit_for_bit(score_scale):
+    agent = _agent(score_scale)
+    assert agent._explicit_knowledge_grad
+    theta = agent.learner.theta
+    for seed in range(20):
+        batch = agent.buffer.sample(np.random.default_rng(seed))
+        generator = torch.Generator().manual_seed(seed)
+        with torch.no_grad():  # move θ⁻ off the written values, as training does
+            theta.add_(0.05 * torch.randn(theta.shape, generator=generator))
+        theta.grad = None
+        logits_BA = torch.mm(batch["zeta"], theta.t())
+        if score_scale != 1.0:
+            logits_BA = score_scale * logits_BA
+        reference = F.cross_entropy(logits_BA, batch["action"])
+        (reference + torch.zeros(())).backward()  # through an add, as in one backward
+        reference_grad = theta.grad.clone()
+        theta.grad = None
+        loss = agent._set_knowledge_grad(batch)
+        assert torch.equal(loss, reference.detach())
+        assert torch.equal(theta.grad, reference_grad)
+
+
+def test_q_next_online_equals_the_q_network_bit_for_bit():
+    agent = _agent()
+    assert agent._q_layers is not None
+    batch = agent.buffer.sample(np.random.default_rng(3))
+    with torch.no_grad():
+        assert torch.equal(agent._q_next_online(batch["next_obs"]), agent.q_net(batch["next_obs"]))
+
+
+def test_an_agent_with_a_dueling_or_scaled_network_keeps_the_module_call():
+    config = default_config("CartPole-v0", "kfdqn")
+    config.normalize_obs = True
+    knowledge = compile_knowledge(loads((RULES_DIR / "cartpole.kfr").read_text()),
+                                  n_actions=2, obs_dim=4)
+    bounds = (np.full(4, -2.0, np.float32), np.full(4, 2.0, np.float32))
+    agent = build_agent(config, 4, 2, np.random.default_rng(0), knowledge, obs_bounds=bounds)
+    assert agent._q_layers is None
+    x = torch.randn(5, 4)
+    with torch.no_grad():
+        assert torch.equal(agent._q_next_online(x), agent.q_net(x))
+
+
+def _hybrid_action_by_lists(scores_A, q_A, score_scale, h1, h2) -> int:
+    """Eq. 16 as the general path computes it (lists of any length)."""
+    k_A = [score_scale * v for v in scores_A.tolist()]
+    q = q_A.tolist()
+    k_top, q_top = max(k_A), max(q)
+    k_exp = [math.exp(v - k_top) for v in k_A]
+    q_exp = [math.exp(v - q_top) for v in q]
+    k_weight, q_weight = h1 / sum(k_exp), h2 / sum(q_exp)
+    mixed = [k_weight * a + q_weight * b for a, b in zip(k_exp, q_exp, strict=True)]
+    return mixed.index(max(mixed))
+
+
+def test_two_action_hybrid_action_equals_the_general_path_including_ties_and_nan():
+    rng = np.random.default_rng(0)
+    for i in range(20000):
+        magnitude = [0.01, 1.0, 30.0][i % 3]
+        scores_A = (rng.standard_normal(2) * magnitude).astype(np.float32)
+        q_A = (rng.standard_normal(2) * [0.01, 1.0, 30.0][(i // 3) % 3]).astype(np.float32)
+        if i % 7 == 0:
+            scores_A[1] = scores_A[0]  # a tie in the knowledge
+        if i % 11 == 0:
+            q_A[1] = q_A[0]
+        if i % 13 == 0:
+            scores_A[i % 2] = np.nan
+        args = (1.0 if i % 2 else 2.5, *((0.1, 0.08) if i % 4 < 2 else (0.4, 0.6)))
+        assert hybrid_action(scores_A, q_A, *args) == _hybrid_action_by_lists(scores_A, q_A, *args)
