@@ -4,6 +4,9 @@ robot.sh). Nothing here is measured: an env without results says so.
 
     .venv/bin/python benchmarks/make_results.py [--results benchmarks/results]
 
+A hand-written `results/<env>/FINDINGS.md`, when present, opens that env's section: what
+the figures mean, and where ours fall short.
+
 The paper's numbers are the ones its text states (sections 5.2-5.5, Table 11); figures
 it shows only as bars without a number are left out. "verdict" compares our median
 over seeds with the paper's single run: within 5 % (2 points for shares) is "≈",
@@ -16,11 +19,12 @@ import argparse
 import json
 import os
 import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from kfdqn.atomic import atomic_write_text
 
 ROOT = Path(__file__).resolve().parent
 
@@ -159,8 +163,11 @@ def verdict(ours: float, paper: float, figure: PaperFigure) -> str:
 
 
 def env_section(env_id: str, results: dict | None, figure_path: str | None,
-                report_path: str) -> list[str]:
+                report_path: str, findings: str | None = None) -> list[str]:
     lines = [f"## {env_id}", ""]
+    if findings:
+        # What the numbers mean, written by whoever ran the bench (results/<env>/FINDINGS.md).
+        lines += [findings.strip(), ""]
     if results is None:
         lines += [f"Not run yet: `{COMMANDS[env_id]}`.", ""]
         return lines
@@ -168,7 +175,8 @@ def env_section(env_id: str, results: dict | None, figure_path: str | None,
     v = results["versions"]
     m = results["machine"]
     lines += [
-        f"Command: `{COMMANDS[env_id]}`, i.e. `{s['command']}`",
+        f"Command as run: `{s['command']}` (the one-command script for this env: "
+        f"`{COMMANDS[env_id]}`; its defaults may ask for more seeds or episodes)",
         "",
         f"{s['seeds']} seeds, {s['episodes'] or 'default'} training episodes, "
         f"{s['test_episodes']} greedy test episodes per run on unseen seeds. "
@@ -243,11 +251,10 @@ def main(argv: list[str] | None = None) -> int:
         png = args.results / env_id / "moving_average.png"
         relative = os.path.relpath(png, args.out.parent) if png.exists() else None
         report = os.path.relpath(args.results / env_id / "results.md", args.out.parent)
-        lines += env_section(env_id, results, relative, report)
-    handle, temp = tempfile.mkstemp(dir=args.out.parent, prefix=".RESULTS-")
-    with os.fdopen(handle, "w", encoding="utf-8") as stream:
-        stream.write("\n".join(lines))
-    os.replace(temp, args.out)
+        notes = args.results / env_id / "FINDINGS.md"
+        findings = notes.read_text(encoding="utf-8") if notes.exists() else None
+        lines += env_section(env_id, results, relative, report, findings)
+    atomic_write_text(args.out, "\n".join(lines))
     print(args.out)
     return 0
 
