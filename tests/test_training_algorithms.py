@@ -16,21 +16,6 @@ KEYS = {"episode", "return", "length", "success", "stage", "env_steps", "loss",
         "knowledge_loss", "m", "wall_time"}
 
 
-
-# CartPole-v0 is the paper's env; Gymnasium warns that v1 exists.
-pytestmark = pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Training runs single-threaded (as `train` does): on a shared machine extra
-    intra-op threads only add contention."""
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
 def small_config(algo: str, episodes: int = 8, **changes):
     config = default_config("CartPole-v0", algo)
     config.episodes = episodes

@@ -6,27 +6,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
-
 from kfdqn.cli.app import main
 
 ROOT = Path(__file__).resolve().parents[1]
 CARTPOLE = ROOT / "rules" / "cartpole.kfr"
 MOUNTAINCAR = ROOT / "rules" / "mountaincar.kfr"
 FAST = ["--set", "max_episode_steps=30", "--set", "learning_starts=40", "--quiet"]
-
-
-# CartPole-v0 is the paper's env; Gymnasium warns that v1 exists.
-pytestmark = pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def test_train_uses_the_rule_files_env_and_eval_reads_the_run(tmp_path, capsys):

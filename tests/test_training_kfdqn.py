@@ -20,18 +20,6 @@ from kfdqn.training.config import default_config
 RULES = Path(__file__).resolve().parents[1] / "rules" / "cartpole.kfr"
 
 
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Training runs single-threaded (as `train` does): on a shared machine extra
-    intra-op threads only add contention."""
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
 def make_agent(**changes):
     config = default_config("CartPole-v0", "kfdqn")
     config.learning_starts = 32

@@ -41,14 +41,6 @@ rule c: IF angle IS left AND spin IS right THEN push_right IS large WITH 0.25
 """
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def _knowledge(name: str, n_actions: int, obs_dim: int):
     text = WEIGHTED if name == "weighted" else (RULES_DIR / name).read_text()
     return compile_knowledge(loads(text), n_actions=n_actions, obs_dim=obs_dim)

@@ -24,19 +24,6 @@ SMALL = {"max_episode_steps": 40, "learning_starts": 64, "guided_episodes": 3,
          "knowledge_sync": 2, "checkpoint_every": 3}
 
 
-# CartPole-v0 is the paper's env; Gymnasium warns that v1 exists.
-pytestmark = pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def config_for(algo: str, episodes: int):
     config = apply_overrides(default_config("CartPole-v0", algo), SMALL)
     config.episodes = episodes
