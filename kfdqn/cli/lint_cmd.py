@@ -35,13 +35,8 @@ def env_spaces(env_id: str) -> EnvSpaces:
     """Build the env once, read its spaces, close it. Imports gymnasium (and whatever
     the env needs) only here."""
     from kfdqn.dsl.binding import spaces_of
+    from kfdqn.envs.lookup import make_env
 
-    try:
-        from kfdqn.envs.lookup import make_env
-    except ImportError:  # the envs package is optional for the language tools
-        import gymnasium
-
-        make_env = gymnasium.make  # type: ignore[assignment]
     # Lint reads the spaces only: an env's own warnings (e.g. "CartPole-v0 is out of
     # date") are not about the rule file.
     with warnings.catch_warnings():
