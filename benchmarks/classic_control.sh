@@ -39,6 +39,9 @@ for env in "${ENVS[@]}"; do
   esac
   extra=()
   [ -n "${ADDRESS:-}" ] && extra+=(--address "$ADDRESS")
+  # BENCH_FLAGS: more `kfdqn bench` flags (benchmarks/ablations.sh passes --ablations).
+  read -ra flags <<< "${BENCH_FLAGS:-}"
+  extra+=("${flags[@]}")
   "${KFDQN[@]}" bench --env "$env" --rules "$rules" --algos "$ALGOS" \
     --seeds "$SEEDS" --episodes "$EPISODES" --test-episodes "$TEST_EPISODES" \
     --workers "$WORKERS" --backend "$BACKEND" "${extra[@]}" \
