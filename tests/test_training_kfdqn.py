@@ -191,3 +191,41 @@ def test_cached_knowledge_actions_follow_the_guide_after_every_sync():
             assert af[:, 1].tolist() == agent.guide.greedy_action(next_obs).tolist()
     assert not torch.equal(agent.guide.theta.detach(),
                            compile_knowledge(load_file(RULES), 2, obs_dim=4).theta.detach())
+
+
+def test_knowledge_anchor_gradient_is_cross_entropy_plus_the_l2_pull():
+    agent, knowledge = make_agent(knowledge_anchor=0.5)
+    assert agent._explicit_knowledge_grad  # the hand-written path is the one trained
+    for i in range(60):
+        obs = random_obs(2, seed=100 + i)
+        agent.observe(obs[0], i % 2, 1.0, obs[1], False, False)
+    theta = agent.learner.theta
+    written = knowledge.theta.detach().clone()
+    with torch.no_grad():
+        theta.add_(0.3 * torch.randn(theta.shape, generator=torch.Generator().manual_seed(0)))
+    batch = agent.buffer.sample(np.random.default_rng(0))
+    theta.grad = None
+    reference = (torch.nn.functional.cross_entropy(batch["zeta"] @ theta.t(), batch["action"])
+                 + 0.25 * (theta - written).pow(2).sum())
+    reference.backward()
+    expected = theta.grad.clone()
+    theta.grad = None
+    loss = agent._set_knowledge_grad(batch)
+    assert torch.allclose(loss, reference.detach(), atol=1e-6)
+    assert torch.allclose(theta.grad, expected, atol=1e-6)
+
+
+def test_knowledge_anchor_keeps_the_learned_consequents_near_the_written_ones():
+    """Cross-entropy on a buffer that always holds action 0 drives θ⁻ without bound;
+    the anchor holds it."""
+    drift = {}
+    for anchor in (0.0, 1.0):
+        agent, knowledge = make_agent(guided_episodes=0, knowledge_sync=1000,
+                                      knowledge_learning_rate=0.05, knowledge_anchor=anchor)
+        obs = random_obs(400, seed=3)
+        for i in range(len(obs) - 1):
+            agent.observe(obs[i], 0, 1.0, obs[i + 1], False, False)
+        drift[anchor] = float((agent.learner.theta.detach() - knowledge.theta.detach())
+                              .abs().max())
+    assert drift[1.0] < 0.5 * drift[0.0]
+    assert drift[1.0] < 1.0

@@ -124,6 +124,9 @@ class KFDQNAgent(DQNAgent):
                     low, high = 0.0, 1.0
                 generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
                 theta.copy_(low + (high - low) * torch.rand(theta.shape, generator=generator))
+        # θ₀ for the knowledge_anchor pull: the consequents as the author wrote them.
+        self.knowledge_anchor = float(config.knowledge_anchor)
+        self._theta_rules = knowledge.theta.detach().clone()
         self.n_rules = int(self.guide.theta.shape[1])
         self.cache_firing = (not config.learn_memberships) and _firing_matches(self.guide, obs_dim)
         extra = ({"zeta": self.n_rules, "af": (2, np.int64)} if self.cache_firing else None)
@@ -314,6 +317,9 @@ class KFDQNAgent(DQNAgent):
             # Eq. 13 on θ⁻ in the same backward pass (the two losses share no parameter,
             # so this is exactly two separate gradient steps).
             knowledge_loss = F.cross_entropy(self._learner_logits(batch), batch["action"])
+            if self.knowledge_anchor:
+                knowledge_loss = knowledge_loss + 0.5 * self.knowledge_anchor * (
+                    self._learner_theta - self._theta_rules).pow(2).sum()
             self._step(q_loss + knowledge_loss)
             with torch.no_grad():  # one op for both running sums
                 self._loss_sums_2.add_(torch.stack((q_loss, knowledge_loss)))
@@ -346,7 +352,13 @@ class KFDQNAgent(DQNAgent):
         if self.score_scale != 1.0:
             grad_BA = grad_BA * self.score_scale
         # mm's backward for θ⁻ᵀ (column-major) is (gᵀ·ζ)ᵀ; θ⁻'s grad is its transpose.
-        self._learner_theta.grad = grad_BA.t().mm(zeta_BR)
+        grad_AR = grad_BA.t().mm(zeta_BR)
+        if self.knowledge_anchor:
+            # d/dθ⁻ of (λ/2)·‖θ⁻ − θ₀‖²
+            offset_AR = self._learner_theta_T_data.t() - self._theta_rules
+            grad_AR.add_(offset_AR, alpha=self.knowledge_anchor)
+            loss = loss + 0.5 * self.knowledge_anchor * offset_AR.pow(2).sum()
+        self._learner_theta.grad = grad_AR
         return loss
 
     def _learner_logits(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:

@@ -135,6 +135,13 @@ class TrainConfig:
     knowledge_learning_rate: float = 2e-3
     """Adam step size of the learning copy θ⁻ (eq. 13)."""
 
+    knowledge_anchor: float = 0.0
+    """λ of an L2 pull of θ⁻ towards the rules' own consequents θ₀: the knowledge loss
+    (eq. 13) becomes CE + (λ/2)·‖θ⁻ − θ₀‖². 0 is the paper's update. Cross-entropy on
+    the buffer's actions alone grows θ without bound and lets the rules drift to the
+    behaviour's majority action (the agent's own choices feed back into its guide);
+    λ > 0 keeps the learned consequents within reach of what the author wrote."""
+
     knowledge_init: str = "rules"
     """How θ⁻ starts: "rules" (a copy of the compiled rules) or "random" (the paper's
     Algorithm 2: uniform between the smallest and largest rule score)."""
@@ -189,6 +196,8 @@ class TrainConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 problems.append(f"{name} must be a positive number")
+        if not (math.isfinite(self.knowledge_anchor) and self.knowledge_anchor >= 0):
+            problems.append("knowledge_anchor must be a number ≥ 0")
         for name in ("gamma", "hyas_eps", "m_start", "m_end", "exploration_initial_eps",
                      "exploration_final_eps", "exploration_fraction"):
             value = getattr(self, name)
@@ -243,6 +252,10 @@ def default_config(env_id: str, algo: str = "kfdqn") -> TrainConfig:
         config.net_arch = [256, 256]
         config.learning_rate = 1e-4
         config.knowledge_learning_rate = 1e-4
+        # The paper's unanchored eq. 13 drifts robot-goal's rules towards "forward"
+        # (learned rules alone: 5 % success, agent 16 %); anchored, both test at 100 %
+        # (benchmarks/results/robot-goal/FINDINGS.md).
+        config.knowledge_anchor = 1.0
         config.gamma = 0.99
         config.learning_starts = 1500
         config.batch_size = 256
