@@ -25,6 +25,7 @@ __all__ = [
     "KnowledgeFile",
     "check_text",
     "dumps",
+    "header_env",
     "load_file",
     "loads",
     "parse",
@@ -136,6 +137,16 @@ def load_file(path: str | Path, spaces: EnvSpaces | None = None) -> KnowledgeFil
         sources = {str(path): text} if text is not None else {}
         raise DiagnosticsError(f"{path}: {summary(diagnostics)}", diagnostics, sources)
     return tree
+
+
+def header_env(path: str | Path) -> str | None:
+    """The env id a rule file's `knowledge NAME for ENV` header names, or None. Reads
+    only as far as the header (no checks): for picking the env before the one full
+    check against that env's spaces. Raises UnreadableFileError."""
+    from kfdqn.dsl.parser import header_env_id
+
+    text, _ = read_source(path)
+    return header_env_id(text) if text is not None else None
 
 
 def dumps(tree: KnowledgeFile) -> str:

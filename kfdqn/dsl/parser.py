@@ -1052,3 +1052,35 @@ def _attach_block(
         ),
         opening,
     )
+
+
+def header_env_id(text: str) -> str | None:
+    """The ENV of the file's `knowledge NAME for ENV` header, read by running the real
+    parser only until the header has been seen (the header comes first in practice, so
+    this costs next to nothing even on a 10,000-rule file). None when the file names no
+    env, or when it cannot be parsed that far: the full check reports why."""
+    from lark.exceptions import LarkError
+
+    text = strip_bom(text)
+    with _lock:
+        parser = _get_parser()
+        _builder.begin("<header>")
+        try:
+            expected = ("KNOWLEDGE", "NAME", "FOR", "ENV_ID")
+            seen = 0  # how much of `expected` the last tokens matched
+            for token in parser.parse_interactive(text).iter_parse():
+                if token.type == expected[seen]:
+                    seen += 1
+                    if seen == len(expected):
+                        return str(token)
+                elif seen == 2:
+                    return None  # `knowledge NAME` without `for`: no env
+                else:
+                    seen = 1 if token.type == "KNOWLEDGE" else 0
+            return None
+        except (LarkError, _TooDeep, RecursionError):
+            return None
+        finally:
+            # leave the shared builder as a full parse expects to find it
+            _builder.depth, _builder.keep = {}, []
+            _builder.comments, _builder.braces = [], {}

@@ -20,14 +20,20 @@ class LoadedKnowledge:
     """The env's observation length (None without an env)."""
 
 
-def resolve_env_id(tree: ast.KnowledgeFile, env_id: str | None, required: bool) -> str | None:
-    """`--env` if given, else the file's `knowledge NAME for ENV_ID`."""
+def resolve_env_id(path: Path, env_id: str | None, required: bool) -> str | None:
+    """`--env` if given, else the file's `knowledge NAME for ENV_ID` (read without
+    checking the file: it is checked once, against the env's spaces, afterwards)."""
+    from kfdqn.dsl import header_env
+
     if env_id:
         return env_id
-    header = tree.header
-    if header is not None and header.env is not None:
-        return header.env.text
+    named = header_env(path)
+    if named is not None:
+        return named
     if required:
+        from kfdqn.dsl import load_file
+
+        load_file(path)  # a broken file: its diagnostics say more than "no env"
         raise UsageError(
             "no env: pass --env ID (the rule file names none in its header)",
             hint="e.g. --env CartPole-v0, or write `knowledge NAME for CartPole-v0`",
@@ -43,9 +49,9 @@ def load_knowledge(
     from kfdqn.dsl import load_file
     from kfdqn.fuzzy import compile_knowledge
 
-    tree = load_file(Path(path))
-    env_id = resolve_env_id(tree, env_id, env_required)
+    env_id = resolve_env_id(Path(path), env_id, env_required)
     if env_id is None:
+        tree = load_file(Path(path))
         return LoadedKnowledge(tree, compile_knowledge(tree), None, None)
 
     from kfdqn.dsl.binding import spaces_of

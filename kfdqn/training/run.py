@@ -83,11 +83,14 @@ def compile_rules(tree, n_actions: int, obs_dim: int, config: TrainConfig):
 
 
 def rules_env_id(rules_path: Path) -> str | None:
-    """The env a rule file names in its `knowledge NAME for ENV` header, if any."""
-    from kfdqn.dsl import load_file
+    """The env a rule file names in its `knowledge NAME for ENV` header, if any (the
+    file is checked in full later, against that env)."""
+    from kfdqn.dsl import header_env, load_file
 
-    header = load_file(Path(rules_path)).header
-    return header.env.text if header is not None and header.env is not None else None
+    named = header_env(Path(rules_path))
+    if named is None:
+        load_file(Path(rules_path))  # a broken file: its diagnostics say more than "no env"
+    return named
 
 
 def write_learned_rules(run_dir: Path, agent, tree, rules_text: str) -> Path | None:
