@@ -259,3 +259,22 @@ def test_a_run_that_cannot_be_read_is_reported_not_fatal(tmp_path, rules):
     assert runs["dqn-seed1"]["status"] == "failed"
     assert "metrics.jsonl:13:" in runs["dqn-seed1"]["error"]
     assert outcome.results["algorithms"]["dqn"]["seeds"] == [0]
+
+
+def test_a_ray_address_nothing_listens_at_fails_fast_with_a_hint():
+    import socket
+
+    from kfdqn.bench.backends import check_reachable
+
+    with socket.socket() as server:  # a port that was just free: nothing listens there
+        server.bind(("127.0.0.1", 0))
+        port = server.getsockname()[1]
+    with pytest.raises(UsageError) as caught:
+        check_reachable(f"127.0.0.1:{port}", timeout=2.0)
+    assert f"127.0.0.1:{port}" in str(caught.value) and "ray start --head" in caught.value.hint
+    with socket.socket() as server:  # something listening: accepted
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        check_reachable(f"127.0.0.1:{server.getsockname()[1]}", timeout=2.0)
+        check_reachable(f"ray://127.0.0.1:{server.getsockname()[1]}", timeout=2.0)
+    check_reachable("auto")  # left to Ray

@@ -99,6 +99,28 @@ def run_local(jobs: Sequence[RunJob], job_fn: JobFunction, workers: int,
     return results
 
 
+RAY_ADDRESS_HINT = ("start one with `ray start --head` and pass the address it prints "
+                    "(HOST:6379), or drop --address for a local Ray instance")
+
+
+def check_reachable(address: str, timeout: float = 5.0) -> None:
+    """Fail fast on a cluster address nothing listens at: `ray.init` would retry for
+    minutes, printing only Ray's own log lines. `auto` and addresses without a port
+    are left to Ray."""
+    import socket
+
+    target = address.removeprefix("ray://")
+    host, sep, port = target.rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            pass
+    except OSError as error:
+        raise UsageError(f"no Ray cluster answers at {address} "
+                         f"({error.strerror or error})", hint=RAY_ADDRESS_HINT) from None
+
+
 def _call_job(job_fn: JobFunction, job: RunJob) -> dict[str, Any]:
     """The Ray task: a plain function, so that `job_fn` may be any picklable callable."""
     return job_fn(job)
@@ -118,7 +140,12 @@ def run_ray(jobs: Sequence[RunJob], job_fn: JobFunction, workers: int, address: 
     started_here = not ray.is_initialized()
     if started_here:
         if address:
-            ray.init(address=address, log_to_driver=False)
+            check_reachable(address)
+            try:
+                ray.init(address=address, log_to_driver=False)
+            except (ConnectionError, RuntimeError) as error:
+                raise UsageError(f"cannot join the Ray cluster at {address}: {error}",
+                                 hint=RAY_ADDRESS_HINT) from None
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     results: list[JobResult] = []
