@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The paper's classic-control comparison (sections 5.2-5.4): CartPole-v0 and
 # MountainCar-v0, KFDQN against DQN, Double DQN, Dueling DQN and the rules alone,
-# 500 training episodes, 10 seeds, 500 greedy test episodes per run on unseen seeds.
+# 500 training episodes, 10 seeds, greedy test episodes per run on unseen seeds (100 on
+# CartPole-v0, where every tested run of every learner scores 200; 500 on MountainCar-v0,
+# as the paper's test).
 #
 #   benchmarks/classic_control.sh            # both envs
 #   SEEDS=2 EPISODES=30 OUT_ROOT=/tmp/smoke benchmarks/classic_control.sh CartPole-v0  # smoke
@@ -22,7 +24,6 @@ cd "$(dirname "$0")/.."
 
 SEEDS="${SEEDS:-10}"
 EPISODES="${EPISODES:-500}"
-TEST_EPISODES="${TEST_EPISODES:-500}"
 WORKERS="${WORKERS:-2}"
 BACKEND="${BACKEND:-local}"
 ALGOS="${ALGOS:-kfdqn,dqn,double-dqn,dueling-dqn,knowledge}"
@@ -33,8 +34,8 @@ source benchmarks/_kfdqn.sh
 
 for env in "${ENVS[@]}"; do
   case "$env" in
-    CartPole-v0) rules=rules/cartpole.kfr ;;
-    MountainCar-v0) rules=rules/mountaincar.kfr ;;
+    CartPole-v0) rules=rules/cartpole.kfr; test_episodes="${TEST_EPISODES:-100}" ;;
+    MountainCar-v0) rules=rules/mountaincar.kfr; test_episodes="${TEST_EPISODES:-500}" ;;
     *) echo "no shipped rules for $env" >&2; exit 2 ;;
   esac
   extra=()
@@ -43,7 +44,7 @@ for env in "${ENVS[@]}"; do
   read -ra flags <<< "${BENCH_FLAGS:-}"
   extra+=("${flags[@]}")
   "${KFDQN[@]}" bench --env "$env" --rules "$rules" --algos "$ALGOS" \
-    --seeds "$SEEDS" --episodes "$EPISODES" --test-episodes "$TEST_EPISODES" \
+    --seeds "$SEEDS" --episodes "$EPISODES" --test-episodes "$test_episodes" \
     --workers "$WORKERS" --backend "$BACKEND" "${extra[@]}" \
-    --out "${OUT_ROOT:-benchmarks/results}/$env"
+    --out "${OUT_ROOT:-benchmarks/results}/$env${OUT_SUFFIX:-}"
 done

@@ -231,6 +231,72 @@ def env_section(env_id: str, results: dict | None, figure_path: str | None,
     return lines
 
 
+ABLATION_FIGURES: dict[str, list[tuple[str, str, str]]] = {
+    # env → (figure key, column title, kind)
+    "CartPole-v0": [("share_at_max_return", "share of episodes at 200", "share"),
+                    ("episodes_to_return_bar", "episodes to Σ return 50,000", "int"),
+                    ("mad", "MAD vs 200", "num"),
+                    ("test_mean_return", "test mean return", "num")],
+    "MountainCar-v0": [("episodes_to_successes", "episodes to 250 successes", "int"),
+                       ("success_rate", "training success", "share"),
+                       ("test_success_rate", "test success", "share"),
+                       ("test_mean_return", "test mean return", "num")],
+}
+
+PAPER_ABLATION_CLAIMS = {
+    # What the paper's text says of each ablation (it gives curves, not numbers).
+    "CartPole-v0": {
+        "kfdqn-no-hyas": "converges clearly slower than KFDQN and than DQN (5.2.5, Fig. 12)",
+        "kfdqn-no-hyl": "like DQN over the first 100 episodes; clearly worse than KFDQN "
+                        "(5.2.5, Fig. 13)",
+    },
+    "MountainCar-v0": {
+        "kfdqn-no-hyas": "lower reward over the first 50 episodes, converges well before "
+                         "DQN, less stable than KFDQN (5.3.4, Fig. 21)",
+        "kfdqn-no-hyl": "converges well before DQN, then fluctuates between −90 and −160 "
+                        "(5.3.4, Fig. 22)",
+    },
+}
+
+
+def ablation_section(env_id: str, results: dict, baselines: dict | None,
+                     report_path: str) -> list[str]:
+    """KFDQN beside each ablation (and DQN from the main bench, when it ran with the
+    same episodes) on the env's main figures."""
+    columns = ABLATION_FIGURES.get(env_id)
+    if not columns:
+        return []
+    s = results["settings"]
+    lines = [f"### {env_id}: ablations", "",
+             f"Command as run: `{s['command']}` ({s['seeds']} seeds; `benchmarks/"
+             f"ablations.sh {env_id}` reproduces it). The paper shows these as curves "
+             "only; its words are in the last column.", "",
+             "| algorithm | " + " | ".join(title for _, title, _ in columns)
+             + " | the paper says |",
+             "|---|" + "---|" * (len(columns) + 1)]
+    sources = [(label, results) for label in sorted(results["algorithms"], key=label_order)]
+    if baselines is not None and baselines["settings"]["episodes"] == s["episodes"] \
+            and "dqn" in baselines["algorithms"] and "dqn" not in results["algorithms"]:
+        sources.append(("dqn", baselines))
+    claims = PAPER_ABLATION_CLAIMS.get(env_id, {})
+    for label, source in sources:
+        cells = []
+        for key, _, kind in columns:
+            values = [None if x is MISSING else x for x in per_seed(source, label, key)]
+            present = [x for x in values if x is not None]
+            if present:
+                q1, median, q3 = np.percentile(present, [25, 50, 75])
+                cells.append(f"{fmt(median, kind)} [{fmt(q1, kind)}–{fmt(q3, kind)}] "
+                             f"({len(present)}/{len(values)})")
+            else:
+                cells.append(f"never (0/{len(values)})")
+        seeds = len(per_seed(source, label, columns[0][0]))
+        name = label if source is results else f"{label} (main bench, {seeds} seeds)"
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {claims.get(label, '')} |")
+    lines += ["", f"All tables and figures: [{report_path}]({report_path})", ""]
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", type=Path, default=ROOT / "results")
@@ -254,6 +320,11 @@ def main(argv: list[str] | None = None) -> int:
         notes = args.results / env_id / "FINDINGS.md"
         findings = notes.read_text(encoding="utf-8") if notes.exists() else None
         lines += env_section(env_id, results, relative, report, findings)
+        ablations = args.results / f"{env_id}-ablations" / "results.json"
+        if ablations.exists():
+            lines += ablation_section(
+                env_id, json.loads(ablations.read_text()), results,
+                os.path.relpath(ablations.with_name("results.md"), args.out.parent))
     atomic_write_text(args.out, "\n".join(lines))
     print(args.out)
     return 0

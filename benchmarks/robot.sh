@@ -6,6 +6,7 @@
 #
 #   benchmarks/robot.sh                  # both envs
 #   SEEDS=5 benchmarks/robot.sh robot-goal
+#   EPISODES=200 benchmarks/robot.sh     # what benchmarks/RESULTS.md ran (CPU time)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -25,8 +26,11 @@ for env in "${ENVS[@]}"; do
     robot-obstacle) rules=rules/obstacle.kfr ;;
     *) echo "no shipped rules for $env" >&2; exit 2 ;;
   esac
-  # Episodes: the config's defaults (500 for robot-goal, 1000 for robot-obstacle).
+  # Episodes: EPISODES, else the config's defaults (500 for robot-goal, 1000 for
+  # robot-obstacle).
+  episodes=()
+  [ -n "${EPISODES:-}" ] && episodes=(--episodes "$EPISODES")
   "${KFDQN[@]}" bench --env "$env" --rules "$rules" --algos "$ALGOS" \
-    --seeds "$SEEDS" --test-episodes "$TEST_EPISODES" \
+    --seeds "$SEEDS" --test-episodes "$TEST_EPISODES" "${episodes[@]}" \
     --workers "$WORKERS" --backend "$BACKEND" --out "${OUT_ROOT:-benchmarks/results}/$env"
 done
