@@ -53,6 +53,40 @@ def test_a_flipped_preference_and_a_changed_term():
     assert "term of left: large -> small" in text
 
 
+def test_an_action_no_rule_prefers_any_more_is_named():
+    # go_left flips to right: no rule prefers left now (the drift training warns of)
+    b = BASE.replace("THEN left IS large", "THEN left IS small @ 0.3 AND right IS large @ 0.6")
+    diff = _diff(BASE, b)
+    assert diff.actions_unfavoured == ["left"]
+    assert "action left: no rule prefers it any more" in render_text(diff)
+    assert json.loads(json.dumps(diff.to_json()))["actions_unfavoured"] == ["left"]
+    # a flip that leaves every action preferred by some rule is no such loss
+    both = BASE.replace("THEN right IS large", "THEN right IS small @ 0.2 AND left IS large")
+    both = both.replace("THEN left IS large", "THEN left IS small @ 0.3 AND right IS large @ 0.6")
+    assert _diff(BASE, both).actions_unfavoured == []
+
+
+def test_training_warns_when_the_learned_rules_stop_preferring_an_action(tmp_path, capsys):
+    from kfdqn.cli.train_cmd import _report_drift
+    from kfdqn.training.config import TrainConfig, dumps_toml
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "rules.kfr").write_text(BASE, encoding="utf-8")
+    (run / "config.toml").write_text(dumps_toml(TrainConfig()), encoding="utf-8")
+    learned = run / "learned.kfr"
+    learned.write_text(BASE, encoding="utf-8")
+    _report_drift(run, learned)
+    assert capsys.readouterr().err == ""
+    learned.write_text(BASE.replace("THEN left IS large",
+                                    "THEN left IS small @ 0.3 AND right IS large @ 0.6"),
+                       encoding="utf-8")
+    _report_drift(run, learned)
+    err = capsys.readouterr().err
+    assert "no learned rule prefers left any more" in err
+    assert "--set knowledge_anchor=1" in err and f"kfdqn export {run} --diff" in err
+
+
 def test_rules_match_by_name_whatever_their_order():
     lines = BASE.splitlines(keepends=True)
     swapped = "".join(lines[:8] + [lines[9], lines[8]] + lines[10:])

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from kfdqn.errors import UsageError
+from kfdqn.errors import KfdqnError, UsageError
 
 
 def register(app: typer.Typer) -> None:
@@ -109,4 +109,30 @@ def _report(summary: dict, run_dir: Path) -> None:
     if summary.get("steps_per_second"):
         parts.append(f"{summary['steps_per_second']:.0f} steps/s")
     sys.stderr.write("done: " + ", ".join(parts) + "\n")
+    if summary.get("learned_rules"):
+        _report_drift(run_dir, Path(run_dir) / summary["learned_rules"])
     typer.echo(str(run_dir))
+
+
+def _report_drift(run_dir: Path, learned: Path) -> None:
+    """Say so when the learned rules no longer prefer actions the written ones did: the
+    knowledge update imitating the agent's most frequent action, not learning."""
+    from kfdqn.dsl import load_file
+    from kfdqn.export.diff import diff_trees
+    from kfdqn.training.config import TrainConfig, load_config_file
+    from kfdqn.training.run import CONFIG_NAME, RULES_NAME
+
+    try:
+        diff = diff_trees(load_file(Path(run_dir) / RULES_NAME), load_file(learned))
+        anchor = load_config_file(Path(run_dir) / CONFIG_NAME, base=TrainConfig()).knowledge_anchor
+    except KfdqnError:
+        return  # the run itself is fine; `kfdqn export RUN --diff` will say what is wrong
+    if not diff.actions_unfavoured:
+        return
+    names = ", ".join(diff.actions_unfavoured)
+    stronger = "a larger knowledge_anchor" if anchor else "--set knowledge_anchor=1"
+    sys.stderr.write(
+        f"note: no learned rule prefers {names} any more, though your rules did: the "
+        "knowledge update may have drifted towards the agent's most frequent action.\n"
+        f"  hint: see `kfdqn export {run_dir} --diff`; {stronger} keeps the learned rules "
+        "nearer to yours\n")

@@ -89,6 +89,9 @@ class KnowledgeDiff:
     actions_added: list[str]
     actions_removed: list[str]
     unchanged_rules: int
+    actions_unfavoured: list[str] = field(default_factory=list)
+    """Actions some rule of A prefers and no rule of B does: after training, the mark of
+    rules drifting towards the agent's most frequent action."""
 
     @property
     def empty(self) -> bool:
@@ -124,6 +127,7 @@ class KnowledgeDiff:
             "sets": [asdict(s) for s in self.sets],
             "actions_added": self.actions_added,
             "actions_removed": self.actions_removed,
+            "actions_unfavoured": self.actions_unfavoured,
         }
 
 
@@ -267,9 +271,12 @@ def diff_trees(a: ast.KnowledgeFile, b: ast.KnowledgeFile, name_a: str = "A",
                 rules.append(diff)
     actions_a = {x.name.text for x in a.actions}
     actions_b = {x.name.text for x in b.actions}
+    favoured_a = {_preferred(v) for v in views_a} - {None}
+    favoured_b = {_preferred(v) for v in views_b} - {None}
     return KnowledgeDiff(
         name_a, name_b, rules, _set_diffs(a, b),
         sorted(actions_b - actions_a), sorted(actions_a - actions_b), unchanged,
+        sorted((favoured_a - favoured_b) & actions_b),
     )
 
 
@@ -322,6 +329,8 @@ def render_text(diff: KnowledgeDiff) -> str:
         lines.append(f"action {name}: added")
     for name in diff.actions_removed:
         lines.append(f"action {name}: removed")
+    for name in diff.actions_unfavoured:
+        lines.append(f"action {name}: no rule prefers it any more")
     c = diff.counts()
     lines.append(
         f"{c['rules_changed']} rule(s) changed ({c['rules_flipped']} flipped, "
