@@ -9,7 +9,9 @@ Exactly as /shared/design/kfdqn-algorithm.md states:
   uses the HYL target (eq. 18)
   y = r + γ(1 − terminated)[m·max_a' Q_ω⁻(s', a') + n·Q_ω(s', a_f(s'))], n = 1 − m;
 * every update, the learning copy kf_θ⁻ takes a cross-entropy step towards the
-  buffer's action (eq. 13); every `knowledge_sync` episodes θ ← θ⁻;
+  buffer's action (eq. 13); every `knowledge_sync` episodes θ ← θ⁻. Our addition,
+  off by default: `knowledge_anchor` λ adds (λ/2)·‖θ⁻ − θ₀‖² to that loss, pulling θ⁻
+  back to the written consequents θ₀ (the robot envs default to λ = 1);
 * ω⁻ ← ω every `target_update_interval` updates.
 
 Speed: with fixed memberships the normalised rule firing ζ(s) never changes and the

@@ -140,7 +140,9 @@ class TrainConfig:
     (eq. 13) becomes CE + (λ/2)·‖θ⁻ − θ₀‖². 0 is the paper's update. Cross-entropy on
     the buffer's actions alone grows θ without bound and lets the rules drift to the
     behaviour's majority action (the agent's own choices feed back into its guide);
-    λ > 0 keeps the learned consequents within reach of what the author wrote."""
+    λ > 0 keeps the learned consequents within reach of what the author wrote. θ₀ is
+    always the compiled rules (also with knowledge_init = "random"); learned membership
+    parameters are not anchored."""
 
     knowledge_init: str = "rules"
     """How θ⁻ starts: "rules" (a copy of the compiled rules) or "random" (the paper's
@@ -252,8 +254,8 @@ def default_config(env_id: str, algo: str = "kfdqn") -> TrainConfig:
         config.net_arch = [256, 256]
         config.learning_rate = 1e-4
         config.knowledge_learning_rate = 1e-4
-        # The paper's unanchored eq. 13 drifts robot-goal's rules towards "forward"
-        # (learned rules alone: 5 % success, agent 16 %); anchored, both test at 100 %
+        # The paper's unanchored eq. 13 drifted robot-goal's rules towards "forward"
+        # (agent test success 48/16/10 % over 3 seeds); anchored, 100 % on each
         # (benchmarks/results/robot-goal/FINDINGS.md).
         config.knowledge_anchor = 1.0
         config.gamma = 0.99
