@@ -224,6 +224,16 @@ def test_robot_figures_report_episodes_and_seconds_to_75_percent():
     assert figures["seconds_to_success_rate"] == 174.0
 
 
+def test_a_log_without_wall_times_has_no_seconds_figure_rather_than_never():
+    # the rules alone (`knowledge` in a bench) log no wall time
+    log = [dict(row, wall_time=None) for row in make_log([0] * 60, successes=[True] * 60)]
+    figures = training_figures(log, ROBOT)
+    assert figures["episodes_to_success_rate"] == 50
+    assert "seconds_to_success_rate" not in figures
+    never = training_figures(make_log([0] * 60, successes=[False] * 60), ROBOT)
+    assert never["seconds_to_success_rate"] is None  # measured, and never reached
+
+
 def test_generic_env_without_success_skips_success_figures():
     figures = training_figures(make_log([1, 2, 3]), spec_for("Acrobot-v1"))
     assert figures["total_return"] == 6 and "success_rate" not in figures

@@ -56,7 +56,9 @@ def training_figures(log: EpisodeLog, spec: MetricSpec) -> dict[str, Any]:
             reached = ep.first_reaching_success_rate(
                 log, spec.success_rate_target, spec.window, sr)
             figures["episodes_to_success_rate"] = reached[0] if reached else None
-            figures["seconds_to_success_rate"] = reached[1] if reached else None
+            if reached is None or reached[1] is not None:
+                # the rules alone log no wall time: reached, but after no measured time
+                figures["seconds_to_success_rate"] = reached[1] if reached else None
     steps, seconds, rate = ep.run_throughput(log)
     figures["env_steps"] = steps
     figures["wall_time"] = seconds
