@@ -260,14 +260,17 @@ PAPER_ABLATION_CLAIMS = {
 
 
 def ablation_section(env_id: str, results: dict, baselines: dict | None,
-                     report_path: str) -> list[str]:
+                     report_path: str, findings: str | None = None) -> list[str]:
     """KFDQN beside each ablation (and DQN from the main bench, when it ran with the
-    same episodes) on the env's main figures."""
+    same episodes) on the env's main figures, after results/<env>-ablations/FINDINGS.md."""
     columns = ABLATION_FIGURES.get(env_id)
     if not columns:
         return []
     s = results["settings"]
-    lines = [f"### {env_id}: ablations", "",
+    lines = [f"### {env_id}: ablations", ""]
+    if findings:
+        lines += [findings.strip(), ""]
+    lines += [
              f"Command as run: `{s['command']}` ({s['seeds']} seeds; `benchmarks/"
              f"ablations.sh {env_id}` reproduces it). The paper shows these as curves "
              "only; its words are in the last column.", "",
@@ -322,9 +325,11 @@ def main(argv: list[str] | None = None) -> int:
         lines += env_section(env_id, results, relative, report, findings)
         ablations = args.results / f"{env_id}-ablations" / "results.json"
         if ablations.exists():
+            notes = ablations.with_name("FINDINGS.md")
             lines += ablation_section(
                 env_id, json.loads(ablations.read_text()), results,
-                os.path.relpath(ablations.with_name("results.md"), args.out.parent))
+                os.path.relpath(ablations.with_name("results.md"), args.out.parent),
+                notes.read_text(encoding="utf-8") if notes.exists() else None)
     atomic_write_text(args.out, "\n".join(lines))
     print(args.out)
     return 0
