@@ -271,12 +271,13 @@ def ablation_section(env_id: str, results: dict, baselines: dict | None,
     if findings:
         lines += [findings.strip(), ""]
     lines += [
-             f"Command as run: `{s['command']}` ({s['seeds']} seeds; `benchmarks/"
-             f"ablations.sh {env_id}` reproduces it). The paper shows these as curves "
-             "only; its words are in the last column.", "",
-             "| algorithm | " + " | ".join(title for _, title, _ in columns)
-             + " | the paper says |",
-             "|---|" + "---|" * (len(columns) + 1)]
+        f"Command as run: `{s['command']}` ({s['seeds']} seeds; `benchmarks/ablations.sh "
+        f"{env_id}` reproduces it). The paper shows these as curves only; its words are "
+        "in the last column.",
+        "",
+        "| algorithm | " + " | ".join(title for _, title, _ in columns) + " | the paper says |",
+        "|---|" + "---|" * (len(columns) + 1),
+    ]
     sources = [(label, results) for label in sorted(results["algorithms"], key=label_order)]
     if baselines is not None and baselines["settings"]["episodes"] == s["episodes"] \
             and "dqn" in baselines["algorithms"] and "dqn" not in results["algorithms"]:
