@@ -64,6 +64,10 @@ def test_an_action_no_rule_prefers_any_more_is_named():
     both = BASE.replace("THEN right IS large", "THEN right IS small @ 0.2 AND left IS large")
     both = both.replace("THEN left IS large", "THEN left IS small @ 0.3 AND right IS large @ 0.6")
     assert _diff(BASE, both).actions_unfavoured == []
+    # as in the lint's KFR208, an action tied for a rule's top score is still favoured
+    three = BASE.replace("action right = 1\n", "action right = 1\naction stay = 2\n")
+    tied = three.replace("THEN right IS large", "THEN right IS large AND left IS large")
+    assert _diff(three, tied).actions_unfavoured == []
 
 
 def test_training_warns_when_the_learned_rules_stop_preferring_an_action(tmp_path, capsys):

@@ -166,6 +166,17 @@ def _preferred(view: _RuleView) -> str | None:
     return next(name for name, value in view.scores.items() if value == top)
 
 
+def _favoured(views: list[_RuleView]) -> set[str]:
+    """Actions some rule scores highest, ties included: the lint's KFR208 reading of
+    "favoured", so the diff and the lint agree on which actions lost every rule."""
+    out: set[str] = set()
+    for view in views:
+        if view.scores and len(set(view.scores.values())) > 1:
+            top = max(view.scores.values())
+            out.update(name for name, value in view.scores.items() if value == top)
+    return out
+
+
 def _match(a: list[_RuleView], b: list[_RuleView]) -> list[tuple[int | None, int | None]]:
     """Pairs (index in a, index in b); None on one side for a removed / added rule."""
     pairs: dict[int, int] = {}
@@ -271,12 +282,10 @@ def diff_trees(a: ast.KnowledgeFile, b: ast.KnowledgeFile, name_a: str = "A",
                 rules.append(diff)
     actions_a = {x.name.text for x in a.actions}
     actions_b = {x.name.text for x in b.actions}
-    favoured_a = {_preferred(v) for v in views_a} - {None}
-    favoured_b = {_preferred(v) for v in views_b} - {None}
     return KnowledgeDiff(
         name_a, name_b, rules, _set_diffs(a, b),
         sorted(actions_b - actions_a), sorted(actions_a - actions_b), unchanged,
-        sorted((favoured_a - favoured_b) & actions_b),
+        sorted((_favoured(views_a) - _favoured(views_b)) & actions_b),
     )
 
 
