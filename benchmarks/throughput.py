@@ -4,7 +4,8 @@ Each algorithm runs the real agent code (act + store + one update per step at ba
 64) on the env for `--steps` env steps after the buffer has reached `learning_starts`
 (updates are running the whole time; KFDQN in its stage 2, HYAS + HYL + knowledge
 update), single thread, in this one process. The two algorithms alternate in chunks of
-500 steps so that a machine shared with other work slows both alike. Several seeds;
+`--chunk` steps (125: short enough that a burst of load from outside this process lands
+on both alike; with 500, the ratio of one seed moved by ±0.05 between reruns). Several seeds;
 the median and spread are printed (and written as JSON with --out), both per wall
 second and per CPU second of this process (the CPU figure is the steadier one on a
 busy machine).
@@ -89,6 +90,8 @@ def main() -> int:
     parser.add_argument("--rules", type=Path, default=Path("rules/cartpole.kfr"))
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--chunk", type=int, default=125,
+                        help="env steps per turn of each algorithm")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
     import torch
@@ -97,7 +100,7 @@ def main() -> int:
     cpu_results: dict[str, list[float]] = {"dqn": [], "kfdqn": []}
     ratios: list[float] = []
     cpu_ratios: list[float] = []
-    chunk = 500
+    chunk = max(1, args.chunk)
     for seed in range(args.seeds):
         runners = {algo: Runner(algo, args.env, args.rules, seed) for algo in results}
         wall = dict.fromkeys(results, 0.0)
@@ -123,7 +126,7 @@ def main() -> int:
     ratio = statistics.median(ratios)
     cpu_ratio = statistics.median(cpu_ratios)
     report = {
-        "env": args.env, "rules": str(args.rules), "steps_per_run": args.steps,
+        "env": args.env, "rules": str(args.rules), "steps_per_run": args.steps, "chunk": chunk,
         "seeds": list(range(args.seeds)), "steps_per_second": table,
         "kfdqn_over_dqn": ratio, "kfdqn_over_dqn_per_seed": ratios,
         "steps_per_cpu_second": cpu_table, "kfdqn_over_dqn_cpu": cpu_ratio,

@@ -1,5 +1,6 @@
-"""KFDQN's per-step shortcuts give exactly (bit for bit) the numbers of the plain
-computations they replace: a run's metrics must not depend on them."""
+"""KFDQN's per-step shortcuts give the numbers of the plain computations they replace:
+bit for bit where they run the same kernels, to float32 rounding where ζ of one
+observation is computed in plain Python. A run's metrics must not depend on them."""
 
 from __future__ import annotations
 
@@ -55,15 +56,43 @@ def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
     ("mountaincar.kfr", 3, 2, [1.2, 0.07]),
     ("weighted", 2, 4, [2.4, 2.0, 0.21, 2.0]),
 ])
-def test_zeta_one_equals_the_batched_zeta_bit_for_bit(name, n_actions, obs_dim, scale):
+def test_zeta_one_equals_the_batched_zeta(name, n_actions, obs_dim, scale):
     knowledge = _knowledge(name, n_actions, obs_dim)
     assert knowledge._fast_one is not None  # the shortcut is what is tested here
     rng = np.random.default_rng(0)
     obs_ND = (rng.uniform(-1.5, 1.5, size=(2000, obs_dim)) * np.array(scale)).astype(np.float32)
     with torch.no_grad():
-        for obs in obs_ND:
-            plain = knowledge.zeta(torch.from_numpy(obs.reshape(1, -1))).numpy()[0]
-            assert _same_bits(knowledge.zeta_one(obs), plain)
+        plain_NR = knowledge.zeta(torch.from_numpy(obs_ND)).numpy()
+    theta_AR = knowledge.theta.detach().numpy()
+    scores_NA = plain_NR @ theta_AR.T
+    one_NR = np.stack([knowledge.zeta_one(obs) for obs in obs_ND])
+    assert one_NR.dtype == plain_NR.dtype and one_NR.shape == plain_NR.shape
+    # float32's exp of an exponent near -80 is good to ~1e-5 relative; Python's to 1e-16
+    np.testing.assert_allclose(one_NR, plain_NR, rtol=1e-4, atol=1e-9)
+    # the knowledge's action agrees wherever the top two scores are not a near-tie
+    top2_N2 = np.sort(scores_NA, axis=1)[:, -2:]
+    clear_N = top2_N2[:, 1] - top2_N2[:, 0] > 1e-5
+    one_action_N = (one_NR @ theta_AR.T).argmax(axis=1)
+    assert clear_N.mean() > 0.9
+    assert (one_action_N[clear_N] == scores_NA.argmax(axis=1)[clear_N]).all()
+
+
+def test_zeta_one_of_a_big_rule_base_takes_the_batched_path():
+    lines = ["knowledge big for CartPole-v0"]
+    for i in range(4):
+        sets = " ".join(f"s{j} = gaussian({j / 10 - 0.5}, 0.2)" for j in range(10))
+        lines.append(f"input x{i} = obs[{i}] in [-1, 1] {{ {sets} }}")
+    lines += ["action left = 0", "action right = 1",
+              "output { small = 0.0 large = 1.0 default small }"]
+    for r in range(100):  # 100 rules x 4 antecedents: over the scalar path's 256 terms
+        conditions = " AND ".join(f"x{i} IS s{(r + i) % 10}" for i in range(4))
+        lines.append(f"rule r{r}: IF {conditions} THEN {'left' if r % 2 else 'right'} IS large")
+    knowledge = compile_knowledge(loads("\n".join(lines) + "\n"), n_actions=2, obs_dim=4)
+    assert knowledge._fast_one is None
+    obs = np.array([0.1, -0.2, 0.3, 0.0], dtype=np.float32)
+    with torch.no_grad():
+        plain = knowledge.zeta(torch.from_numpy(obs.reshape(1, -1))).numpy()[0]
+    assert _same_bits(knowledge.zeta_one(obs), plain)
 
 
 def _agent(score_scale: float = 1.0):

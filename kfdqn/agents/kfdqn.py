@@ -27,10 +27,11 @@ evaluating the modules on every batch; with learned memberships (ζ changes) the
 modules are evaluated in full instead, and the knowledge loss goes through the Q-loss's
 backward pass.
 
-Per env step, ζ(s') comes from `FuzzyKnowledge.zeta_one` (numpy in, numpy out, the same
-numbers as `zeta`) and the HYL target's Q_ω(s') runs a plain MLP's ops without the
-module calls. Every shortcut here gives exactly the numbers of the computation it
-replaces (tests/test_training_kfdqn_fast_paths.py), so a run's metrics do not change.
+Per env step, ζ(s') comes from `FuzzyKnowledge.zeta_one` (numpy in, numpy out; for a
+small rule base it is plain Python floats, equal to `zeta` to float32 rounding) and the
+HYL target's Q_ω(s') runs a plain MLP's ops without the module calls. Every other
+shortcut gives exactly the numbers of the computation it replaces
+(tests/test_training_kfdqn_fast_paths.py).
 
 The knowledge's softmax is softmax(score_scale · scores), as `FuzzyKnowledge.probs`;
 a_f = argmax of the scores (softmax with a positive scale keeps the argmax; ties go to

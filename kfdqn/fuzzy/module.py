@@ -22,6 +22,7 @@ product of gaussians is `exp(M @ (k * (x - c)^2))`, one matrix product (see
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -535,12 +536,10 @@ class FuzzyKnowledge(nn.Module):
                 self._post_scale if self._post_affine else None, self._eps,
             )
             if self._gaussian_c0.device.type == "cpu":
-                self._fast_one = (
-                    self._gaussian_x_idx.numpy().reshape(-1, 1),
-                    self._gaussian_c0.numpy(), self._log_gaussian_Mk,
+                self._fast_one = _ScalarFiring.build(
+                    self._gaussian_x_idx, self._gaussian_c0, self._log_gaussian_Mk,
                     (self._post_offset, self._post_scale) if self._post_affine else None,
-                    self._eps, self._gaussian_c0.numpy().dtype,
-                )
+                    float(self._eps), self._gaussian_c0.numpy().dtype)
 
     def _apply(self, fn, *args, **kwargs):
         module = super()._apply(fn, *args, **kwargs)
@@ -593,24 +592,18 @@ class FuzzyKnowledge(nn.Module):
 
     def zeta_one(self, obs_D: np.ndarray) -> np.ndarray:
         """`zeta` of one observation given as a numpy array [D], as numpy [R] (rule
-        order), bit for bit the values `zeta(obs[None])[0]` gives.
+        order): the values `zeta(obs[None])[0]` gives, to float32 rounding.
 
-        The agent needs this every env step. For frozen AND-of-gaussians files it runs
-        `_firing_from`'s fast path with fewer calls: the gather, the subtraction and the
-        square are exact IEEE operations, done in numpy; the matrix product, exp, sum
-        and division stay the same torch calls on the same shapes and layouts (their
-        kernels fix the rounding). Anything else takes the general path."""
+        The agent needs this every env step, where a handful of tensor calls cost more
+        than the arithmetic. For a small frozen AND-of-gaussians file it is plain Python
+        floats (`_ScalarFiring`, in double precision, rounded to the module's dtype at
+        the end); anything else takes the batched path."""
         fast = self._fast_one
         if fast is None or obs_D.shape != (self._obs_dim,):
             with torch.no_grad():
                 obs_1D = torch.from_numpy(np.asarray(obs_D, dtype=np.float32).reshape(1, -1))
                 return self.zeta(obs_1D).numpy()[0]
-        x_idx_S1, center_S1, Mk_RS, post, eps, dtype = fast
-        diff_S1 = np.asarray(obs_D, dtype=dtype)[x_idx_S1] - center_S1
-        firing_R1 = torch.mm(Mk_RS, torch.from_numpy(diff_S1 * diff_S1)).exp()
-        if post is not None:
-            firing_R1 = torch.addcmul(post[0], firing_R1, post[1])
-        return (firing_R1 / (firing_R1.sum(0, keepdim=True) + eps)).numpy()[:, 0]
+        return fast(obs_D)
 
     def memberships(self, obs_BD: torch.Tensor) -> torch.Tensor:
         """Membership of every (input, set) [B, S], in `set_names` order."""
@@ -680,3 +673,58 @@ class FuzzyKnowledge(nn.Module):
             f"actions={len(self.action_names)}, or={self.spec.or_mode}, "
             f"learn_memberships={self.learn_memberships}"
         )
+
+
+class _ScalarFiring:
+    """ζ of one observation for a frozen AND-of-gaussians rule base, in plain Python.
+
+    A rule's firing is exp(Σ_k c_k·(x_k − centre_k)²) over its antecedents (the
+    log-domain product of gaussians that `_firing_from` computes as one matrix
+    product), optionally `offset + scale·firing`, then normalised by the sum plus eps.
+    For a few dozen terms, Python floats beat the five tensor calls of the batched path
+    several times over; `build` returns None for bigger files, which stay batched."""
+
+    MAX_TERMS = 256
+    """Above this many (rule, antecedent) terms the batched tensor path is faster."""
+
+    def __init__(self, terms: list[tuple[int, float, float]], rules: list[tuple[int, ...]],
+                 post: list[tuple[float, float]] | None, eps: float, dtype) -> None:
+        self.terms = terms  # distinct (observation index, centre, coefficient)
+        self.rules = rules  # per rule: the indices of its terms
+        self.post = post  # per rule: (offset, scale), or None
+        self.eps = eps
+        self.dtype = dtype
+
+    @classmethod
+    def build(cls, x_idx_S: torch.Tensor, center_S1: torch.Tensor, Mk_RS: torch.Tensor,
+              post: tuple[torch.Tensor, torch.Tensor] | None, eps: float,
+              dtype) -> _ScalarFiring | None:
+        coefficients_RS = Mk_RS.detach().numpy()
+        if np.count_nonzero(coefficients_RS) > cls.MAX_TERMS:
+            return None
+        obs_index_S = x_idx_S.reshape(-1).tolist()
+        center_S = center_S1.reshape(-1).tolist()
+        # A set read by many rules with the same coefficient is one term, computed once.
+        term_index: dict[tuple[int, float], int] = {}
+        rules = []
+        for row in coefficients_RS:
+            rule = []
+            for s in np.flatnonzero(row).tolist():
+                rule.append(term_index.setdefault((s, float(row[s])), len(term_index)))
+            rules.append(tuple(rule))
+        terms = [(int(obs_index_S[s]), float(center_S[s]), k) for (s, k) in term_index]
+        post_pairs = None
+        if post is not None:
+            post_pairs = list(zip(post[0].reshape(-1).tolist(), post[1].reshape(-1).tolist(),
+                                  strict=True))
+        return cls(terms, rules, post_pairs, eps, dtype)
+
+    def __call__(self, obs_D: np.ndarray) -> np.ndarray:
+        obs = obs_D.tolist()
+        exponents = [k * (obs[i] - c) ** 2 for i, c, k in self.terms]
+        pick, exp = exponents.__getitem__, math.exp
+        firing = [exp(sum(map(pick, rule))) for rule in self.rules]
+        if self.post is not None:
+            firing = [o + f * k for f, (o, k) in zip(firing, self.post, strict=True)]
+        scale = 1.0 / (sum(firing) + self.eps)
+        return np.array([f * scale for f in firing], dtype=self.dtype)
