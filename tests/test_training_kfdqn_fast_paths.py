@@ -77,7 +77,7 @@ def test_zeta_one_equals_the_batched_zeta(name, n_actions, obs_dim, scale):
     assert (one_action_N[clear_N] == scores_NA.argmax(axis=1)[clear_N]).all()
 
 
-def test_zeta_one_of_a_big_rule_base_takes_the_batched_path():
+def test_zeta_one_of_a_big_rule_base_runs_the_batched_kernels_bit_for_bit():
     lines = ["knowledge big for CartPole-v0"]
     for i in range(4):
         sets = " ".join(f"s{j} = gaussian({j / 10 - 0.5}, 0.2)" for j in range(10))
@@ -88,11 +88,12 @@ def test_zeta_one_of_a_big_rule_base_takes_the_batched_path():
         conditions = " AND ".join(f"x{i} IS s{(r + i) % 10}" for i in range(4))
         lines.append(f"rule r{r}: IF {conditions} THEN {'left' if r % 2 else 'right'} IS large")
     knowledge = compile_knowledge(loads("\n".join(lines) + "\n"), n_actions=2, obs_dim=4)
-    assert knowledge._fast_one is None
-    obs = np.array([0.1, -0.2, 0.3, 0.0], dtype=np.float32)
+    assert type(knowledge._fast_one).__name__ == "_TensorFiring"
+    obs_ND = np.random.default_rng(0).uniform(-1, 1, size=(200, 4)).astype(np.float32)
     with torch.no_grad():
-        plain = knowledge.zeta(torch.from_numpy(obs.reshape(1, -1))).numpy()[0]
-    assert _same_bits(knowledge.zeta_one(obs), plain)
+        for obs in obs_ND:
+            plain = knowledge.zeta(torch.from_numpy(obs.reshape(1, -1))).numpy()[0]
+            assert _same_bits(knowledge.zeta_one(obs), plain)
 
 
 def _agent(score_scale: float = 1.0):

@@ -536,10 +536,12 @@ class FuzzyKnowledge(nn.Module):
                 self._post_scale if self._post_affine else None, self._eps,
             )
             if self._gaussian_c0.device.type == "cpu":
+                post = (self._post_offset, self._post_scale) if self._post_affine else None
                 self._fast_one = _ScalarFiring.build(
-                    self._gaussian_x_idx, self._gaussian_c0, self._log_gaussian_Mk,
-                    (self._post_offset, self._post_scale) if self._post_affine else None,
-                    float(self._eps), self._gaussian_c0.numpy().dtype)
+                    self._gaussian_x_idx, self._gaussian_c0, self._log_gaussian_Mk, post,
+                    float(self._eps), self._gaussian_c0.numpy().dtype,
+                ) or _TensorFiring(self._gaussian_x_idx, self._gaussian_c0,
+                                   self._log_gaussian_Mk, post, self._eps)
 
     def _apply(self, fn, *args, **kwargs):
         module = super()._apply(fn, *args, **kwargs)
@@ -597,7 +599,8 @@ class FuzzyKnowledge(nn.Module):
         The agent needs this every env step, where a handful of tensor calls cost more
         than the arithmetic. For a small frozen AND-of-gaussians file it is plain Python
         floats (`_ScalarFiring`, in double precision, rounded to the module's dtype at
-        the end); anything else takes the batched path."""
+        the end); a big one runs the batched path's kernels with fewer calls
+        (`_TensorFiring`, bit for bit); anything else takes the batched path."""
         fast = self._fast_one
         if fast is None or obs_D.shape != (self._obs_dim,):
             with torch.no_grad():
@@ -728,3 +731,26 @@ class _ScalarFiring:
             firing = [o + f * k for f, (o, k) in zip(firing, self.post, strict=True)]
         scale = 1.0 / (sum(firing) + self.eps)
         return np.array([f * scale for f in firing], dtype=self.dtype)
+
+
+class _TensorFiring:
+    """ζ of one observation for a big frozen AND-of-gaussians rule base: `_firing_from`'s
+    fast path with fewer calls, bit for bit the batched values. The gather, subtraction
+    and square are exact IEEE operations, done in numpy; the matrix product, exp, sum
+    and division stay the same torch calls on the same shapes (their kernels fix the
+    rounding)."""
+
+    def __init__(self, x_idx_S: torch.Tensor, center_S1: torch.Tensor, Mk_RS: torch.Tensor,
+                 post: tuple[torch.Tensor, torch.Tensor] | None, eps: torch.Tensor) -> None:
+        self.x_idx_S1 = x_idx_S.numpy().reshape(-1, 1)
+        self.center_S1 = center_S1.numpy()
+        self.Mk_RS = Mk_RS
+        self.post = post
+        self.eps = eps
+
+    def __call__(self, obs_D: np.ndarray) -> np.ndarray:
+        diff_S1 = np.asarray(obs_D, dtype=self.center_S1.dtype)[self.x_idx_S1] - self.center_S1
+        firing_R1 = torch.mm(self.Mk_RS, torch.from_numpy(diff_S1 * diff_S1)).exp()
+        if self.post is not None:
+            firing_R1 = torch.addcmul(self.post[0], firing_R1, self.post[1])
+        return (firing_R1 / (firing_R1.sum(0, keepdim=True) + self.eps)).numpy()[:, 0]
