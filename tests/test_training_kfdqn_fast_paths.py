@@ -84,7 +84,7 @@ def test_zeta_one_of_a_big_rule_base_runs_the_batched_kernels_bit_for_bit():
         lines.append(f"input x{i} = obs[{i}] in [-1, 1] {{ {sets} }}")
     lines += ["action left = 0", "action right = 1",
               "output { small = 0.0 large = 1.0 default small }"]
-    for r in range(100):  # 100 rules x 4 antecedents: over the scalar path's 256 terms
+    for r in range(100):  # 100 rules x 4 antecedents: over the scalar path's 96 terms
         conditions = " AND ".join(f"x{i} IS s{(r + i) % 10}" for i in range(4))
         lines.append(f"rule r{r}: IF {conditions} THEN {'left' if r % 2 else 'right'} IS large")
     knowledge = compile_knowledge(loads("\n".join(lines) + "\n"), n_actions=2, obs_dim=4)

@@ -684,11 +684,13 @@ class _ScalarFiring:
     A rule's firing is exp(Σ_k c_k·(x_k − centre_k)²) over its antecedents (the
     log-domain product of gaussians that `_firing_from` computes as one matrix
     product), optionally `offset + scale·firing`, then normalised by the sum plus eps.
-    For a few dozen terms, Python floats beat the five tensor calls of the batched path
-    several times over; `build` returns None for bigger files, which stay batched."""
+    For a few dozen terms, Python floats beat the five tensor calls of the batched path:
+    10 µs against 22 µs for 64 terms (CartPole's rules). `build` returns None for bigger
+    files, which take `_TensorFiring`."""
 
-    MAX_TERMS = 256
-    """Above this many (rule, antecedent) terms the batched tensor path is faster."""
+    MAX_TERMS = 96
+    """Above this many (rule, antecedent) terms the tensor path is faster: measured at
+    128 terms 31 µs against 27 µs, at 256 terms 56 µs against 32 µs."""
 
     def __init__(self, terms: list[tuple[int, float, float]], rules: list[tuple[int, ...]],
                  post: list[tuple[float, float]] | None, eps: float, dtype) -> None:
