@@ -72,23 +72,34 @@ def test_an_action_no_rule_prefers_any_more_is_named():
 
 def test_training_warns_when_the_learned_rules_stop_preferring_an_action(tmp_path, capsys):
     from kfdqn.cli.train_cmd import _report_drift
-    from kfdqn.training.config import TrainConfig, dumps_toml
 
     run = tmp_path / "run"
-    run.mkdir()
-    (run / "rules.kfr").write_text(BASE, encoding="utf-8")
-    (run / "config.toml").write_text(dumps_toml(TrainConfig()), encoding="utf-8")
-    learned = run / "learned.kfr"
-    learned.write_text(BASE, encoding="utf-8")
-    _report_drift(run, learned)
+    _report_drift(run, [], 0.0)
+    _report_drift(run, None, 0.0)  # not a KFDQN run
     assert capsys.readouterr().err == ""
-    learned.write_text(BASE.replace("THEN left IS large",
-                                    "THEN left IS small @ 0.3 AND right IS large @ 0.6"),
-                       encoding="utf-8")
-    _report_drift(run, learned)
+    _report_drift(run, ["left"], 0.0)
     err = capsys.readouterr().err
     assert "no learned rule prefers left any more" in err
     assert "--set knowledge_anchor=1" in err and f"kfdqn export {run} --diff" in err
+    _report_drift(run, ["left"], 1.0)
+    assert "a larger knowledge_anchor" in capsys.readouterr().err
+
+
+def test_a_run_records_the_actions_its_learned_rules_stopped_preferring(tmp_path):
+    import torch
+
+    from kfdqn.fuzzy import compile_knowledge
+    from kfdqn.training.run import actions_unfavoured, write_learned_rules
+
+    class Agent:  # what write_learned_rules reads of a KFDQN agent: its guiding module
+        guide = compile_knowledge(loads(BASE), n_actions=2, obs_dim=4)
+
+    assert actions_unfavoured(write_learned_rules(tmp_path, Agent, BASE)) == []
+    with torch.no_grad():
+        Agent.guide.theta[1] += 2.0  # right now outscores left in every rule
+    exported = write_learned_rules(tmp_path, Agent, BASE)
+    assert actions_unfavoured(exported) == ["left"]
+    assert (tmp_path / "learned.kfr").read_text(encoding="utf-8") == exported.text
 
 
 def test_rules_match_by_name_whatever_their_order():

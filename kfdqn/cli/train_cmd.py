@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from kfdqn.errors import KfdqnError, UsageError
+from kfdqn.errors import UsageError
 
 
 def register(app: typer.Typer) -> None:
@@ -65,7 +65,7 @@ def register(app: typer.Typer) -> None:
             if episodes is not None:
                 base.episodes = episodes
             summary = train(base, None, out, resume=True, progress=not quiet)
-            _report(summary, out)
+            _report(summary, out, base.knowledge_anchor)
             return
 
         file_values = read_toml(config_file) if config_file is not None else {}
@@ -97,10 +97,10 @@ def register(app: typer.Typer) -> None:
             rules = None
         run_dir = out if out is not None else default_run_dir(config)
         summary = train(config, rules, run_dir, resume=False, progress=not quiet)
-        _report(summary, run_dir)
+        _report(summary, run_dir, config.knowledge_anchor)
 
 
-def _report(summary: dict, run_dir: Path) -> None:
+def _report(summary: dict, run_dir: Path, knowledge_anchor: float) -> None:
     parts = [f"{summary['episodes']} episodes", f"{summary['env_steps']} steps",
              f"mean return {summary['mean_return']:.1f}" if summary["mean_return"] is not None
              else "no episodes"]
@@ -109,28 +109,18 @@ def _report(summary: dict, run_dir: Path) -> None:
     if summary.get("steps_per_second"):
         parts.append(f"{summary['steps_per_second']:.0f} steps/s")
     sys.stderr.write("done: " + ", ".join(parts) + "\n")
-    if summary.get("learned_rules"):
-        _report_drift(run_dir, Path(run_dir) / summary["learned_rules"])
+    _report_drift(run_dir, summary.get("actions_unfavoured"), knowledge_anchor)
     typer.echo(str(run_dir))
 
 
-def _report_drift(run_dir: Path, learned: Path) -> None:
-    """Say so when the learned rules no longer prefer actions the written ones did: the
+def _report_drift(run_dir: Path, unfavoured: list[str] | None, knowledge_anchor: float) -> None:
+    """Say so when the learned rules no longer prefer actions the written ones did (the
+    run finds them as it writes learned.kfr: `summary["actions_unfavoured"]`): the
     knowledge update imitating the agent's most frequent action, not learning."""
-    from kfdqn.dsl import load_file
-    from kfdqn.export.diff import diff_trees
-    from kfdqn.training.config import TrainConfig, load_config_file
-    from kfdqn.training.run import CONFIG_NAME, RULES_NAME
-
-    try:
-        diff = diff_trees(load_file(Path(run_dir) / RULES_NAME), load_file(learned))
-        anchor = load_config_file(Path(run_dir) / CONFIG_NAME, base=TrainConfig()).knowledge_anchor
-    except KfdqnError:
-        return  # the run itself is fine; `kfdqn export RUN --diff` will say what is wrong
-    if not diff.actions_unfavoured:
+    if not unfavoured:
         return
-    names = ", ".join(diff.actions_unfavoured)
-    stronger = "a larger knowledge_anchor" if anchor else "--set knowledge_anchor=1"
+    names = ", ".join(unfavoured)
+    stronger = "a larger knowledge_anchor" if knowledge_anchor else "--set knowledge_anchor=1"
     sys.stderr.write(
         f"note: no learned rule prefers {names} any more, though your rules did: the "
         "knowledge update may have drifted towards the agent's most frequent action.\n"

@@ -1,7 +1,6 @@
 """Export what a run learned back into the user's own `.kfr` file, and diff two files.
 
     export_text(source_text, knowledge, filename) -> ExportResult   (the patched text)
-    export_learned(tree, knowledge, source_text)  -> str            (the training hook)
     load_run_knowledge(run_dir, checkpoint)       -> RunKnowledge   (a run's guiding module)
     diff_trees(a, b, name_a, name_b)              -> KnowledgeDiff  (semantic diff, no torch)
 
@@ -14,7 +13,7 @@ membership parameters), `exporter` (patch, then lint and read back), `run_dir`
 from __future__ import annotations
 
 from kfdqn.export.diff import KnowledgeDiff, diff_trees
-from kfdqn.export.exporter import ExportError, ExportResult, export_learned, export_text
+from kfdqn.export.exporter import ExportError, ExportResult, export_text
 from kfdqn.export.run_dir import RunKnowledge, load_run_knowledge
 
 __all__ = [
@@ -23,7 +22,6 @@ __all__ = [
     "KnowledgeDiff",
     "RunKnowledge",
     "diff_trees",
-    "export_learned",
     "export_text",
     "load_run_knowledge",
 ]

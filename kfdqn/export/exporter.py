@@ -246,11 +246,3 @@ def _check_reads_back(exported, reread, learned, filename) -> None:
                     f"exporting {filename}: set {key[0]}.{key[1]} parameter {name} reads "
                     f"back as {got!r} instead of {value!r} (a bug in kfdqn export); "
                     "nothing was written")
-
-
-def export_learned(tree: ast.KnowledgeFile, knowledge: FuzzyKnowledge, source_text: str) -> str:
-    """The training run's hook (`kfdqn.training.run.write_learned_rules`): the text of
-    `learned.kfr`. `tree` is the checked tree of `source_text`; the exporter parses the
-    text again itself, because it patches by the spans of that very text."""
-    del tree
-    return export_text(source_text, knowledge, "rules.kfr").text

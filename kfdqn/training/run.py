@@ -2,8 +2,7 @@
 
 Run directory layout (TEAM.md): `config.toml` (the resolved config), `rules.kfr` (the
 exact bytes of the rule file used, KFDQN only), `metrics.jsonl`, `checkpoints/last.pt`,
-`summary.json`, and `learned.kfr` (KFDQN, written by the exporter once it exists; see
-`write_learned_rules`).
+`summary.json`, and `learned.kfr` (KFDQN; see `write_learned_rules`).
 
 Everything that can be wrong with the input is checked before the first episode: the
 env is built (unknown ids get close names), its spaces must be Discrete actions and a
@@ -93,21 +92,23 @@ def rules_env_id(rules_path: Path) -> str | None:
     return named
 
 
-def write_learned_rules(run_dir: Path, agent, tree, rules_text: str) -> Path | None:
-    """The exporter's hook: `kfdqn.export.export_learned(tree, knowledge, source_text)`
-    writes the guiding knowledge's learned values into the run's rule text, saved as
-    `learned.kfr`. Without the exporter nothing is written (never a placeholder)."""
-    try:
-        from kfdqn import export  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    export_learned = getattr(export, "export_learned", None)
-    if export_learned is None:
-        return None
-    text = export_learned(tree, agent.guide, rules_text)
-    path = Path(run_dir) / LEARNED_NAME
-    atomic_write_text(path, text)
-    return path
+def write_learned_rules(run_dir: Path, agent, rules_text: str):
+    """Write the guiding knowledge's learned values into the run's rule text, saved as
+    `learned.kfr` (comments and layout kept: `kfdqn.export.export_text`). Returns the
+    `ExportResult`, whose two parsed trees say what changed."""
+    from kfdqn.export import export_text
+
+    result = export_text(rules_text, agent.guide, RULES_NAME)
+    atomic_write_text(Path(run_dir) / LEARNED_NAME, result.text)
+    return result
+
+
+def actions_unfavoured(exported) -> list[str]:
+    """The actions some written rule preferred that no learned rule prefers any more:
+    the signature of the knowledge update drifting towards one action."""
+    from kfdqn.export import diff_trees
+
+    return diff_trees(exported.source_tree, exported.tree).actions_unfavoured
 
 
 def _truncate_metrics(path: Path, keep_lines: int) -> None:
@@ -250,7 +251,7 @@ def train(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: b
             if config.algo == "kfdqn":
                 # Export hook (kfdqn.export): learned.kfr follows every checkpoint, so a
                 # run stopped at any point leaves the rules as of its last checkpoint.
-                write_learned_rules(out_dir, agent, tree, rules_bytes.decode("utf-8"))
+                write_learned_rules(out_dir, agent, rules_bytes.decode("utf-8"))
 
         label = f"{config.algo} {config.env_id} seed {config.seed}"
         with open(metrics_path, "a", encoding="utf-8") as metrics_file, TrainingProgress(
@@ -272,11 +273,13 @@ def train(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: b
     finally:
         env.close()
 
-    learned = None
+    learned = unfavoured = None
     if config.algo == "kfdqn":
         # "utf-8", not "utf-8-sig": the exporter keeps a BOM as `kfdqn export` does.
-        learned = write_learned_rules(out_dir, agent, tree, rules_bytes.decode("utf-8"))
+        exported = write_learned_rules(out_dir, agent, rules_bytes.decode("utf-8"))
+        learned, unfavoured = out_dir / LEARNED_NAME, actions_unfavoured(exported)
     summary = _summary(config, out_dir, _read_records(metrics_path), learned, rules_source)
+    summary["actions_unfavoured"] = unfavoured
     atomic_write_text(out_dir / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
     return summary
 
