@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,6 +28,9 @@ from kfdqn.training.checkpoint import (
     save_checkpoint,
 )
 from kfdqn.training.config import TrainConfig, dumps_toml, load_config_file
+
+if TYPE_CHECKING:  # the exporter pulls in torch; import it where it runs
+    from kfdqn.export import ExportResult
 
 CONFIG_NAME = "config.toml"
 RULES_NAME = "rules.kfr"
@@ -92,7 +95,7 @@ def rules_env_id(rules_path: Path) -> str | None:
     return named
 
 
-def write_learned_rules(run_dir: Path, agent, rules_text: str):
+def write_learned_rules(run_dir: Path, agent, rules_text: str) -> ExportResult:
     """Write the guiding knowledge's learned values into the run's rule text, saved as
     `learned.kfr` (comments and layout kept: `kfdqn.export.export_text`). Returns the
     `ExportResult`, whose two parsed trees say what changed."""
@@ -103,7 +106,7 @@ def write_learned_rules(run_dir: Path, agent, rules_text: str):
     return result
 
 
-def actions_unfavoured(exported) -> list[str]:
+def actions_unfavoured(exported: ExportResult) -> list[str]:
     """The actions some written rule preferred that no learned rule prefers any more:
     the signature of the knowledge update drifting towards one action."""
     from kfdqn.export import diff_trees
