@@ -67,8 +67,9 @@ def test_zeta_one_equals_the_batched_zeta(name, n_actions, obs_dim, scale):
     scores_NA = plain_NR @ theta_AR.T
     one_NR = np.stack([knowledge.zeta_one(obs) for obs in obs_ND])
     assert one_NR.dtype == plain_NR.dtype and one_NR.shape == plain_NR.shape
-    # float32's exp of an exponent near -80 is good to ~1e-5 relative; Python's to 1e-16
-    np.testing.assert_allclose(one_NR, plain_NR, rtol=1e-4, atol=1e-9)
+    # the batched path rounds each step to float32 (up to 7.8e-6 relative seen here, on
+    # tiny firings far from every set); the scalar path only its result
+    np.testing.assert_allclose(one_NR, plain_NR, rtol=2e-5, atol=1e-9)
     # the knowledge's action agrees wherever the top two scores are not a near-tie
     top2_N2 = np.sort(scores_NA, axis=1)[:, -2:]
     clear_N = top2_N2[:, 1] - top2_N2[:, 0] > 1e-5
