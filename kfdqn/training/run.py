@@ -128,7 +128,8 @@ def _truncate_metrics(path: Path, keep_lines: int) -> None:
 
 
 def _summary(config: TrainConfig, run_dir: Path, records: list[dict[str, Any]],
-             learned: Path | None, rules_source: str | None) -> dict[str, Any]:
+             learned: Path | None, rules_source: str | None,
+             actions_unfavoured: list[str] | None) -> dict[str, Any]:
     returns = np.array([r["return"] for r in records], dtype=np.float64)
     successes = [r["success"] for r in records if r["success"] is not None]
     wall = records[-1]["wall_time"] if records else 0.0
@@ -149,6 +150,7 @@ def _summary(config: TrainConfig, run_dir: Path, records: list[dict[str, Any]],
         "success_rate": (sum(successes) / len(successes)) if successes else None,
         "checkpoint": f"{CHECKPOINT_DIR}/{CHECKPOINT_NAME}",
         "learned_rules": learned.name if learned else None,
+        "actions_unfavoured": actions_unfavoured,
         "rules_path": rules_source,
     }
 
@@ -281,8 +283,8 @@ def train(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: b
         # "utf-8", not "utf-8-sig": the exporter keeps a BOM as `kfdqn export` does.
         exported = write_learned_rules(out_dir, agent, rules_bytes.decode("utf-8"))
         learned, unfavoured = out_dir / LEARNED_NAME, actions_unfavoured(exported)
-    summary = _summary(config, out_dir, _read_records(metrics_path), learned, rules_source)
-    summary["actions_unfavoured"] = unfavoured
+    summary = _summary(config, out_dir, _read_records(metrics_path), learned, rules_source,
+                       unfavoured)
     atomic_write_text(out_dir / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
     return summary
 
