@@ -78,6 +78,32 @@ def test_zeta_one_equals_the_batched_zeta(name, n_actions, obs_dim, scale):
     assert (one_action_N[clear_N] == scores_NA.argmax(axis=1)[clear_N]).all()
 
 
+@pytest.mark.parametrize(("name", "env_id", "n_actions", "obs_dim", "scale"), [
+    ("cartpole.kfr", "CartPole-v0", 2, 4, [2.4, 2.0, 0.21, 2.0]),
+    ("mountaincar.kfr", "MountainCar-v0", 3, 2, [1.2, 0.07]),
+])
+def test_the_agents_per_step_knowledge_equals_the_batched_module(name, env_id, n_actions,
+                                                                 obs_dim, scale):
+    # The agent computes ζ, θ·ζ and a_f of each observation in Python floats; the
+    # buffer must get ζ rounded as `zeta_one`, the scores must be the module's, and a_f
+    # its greedy action wherever the top two scores are not a near-tie.
+    knowledge = _knowledge(name, n_actions, obs_dim)
+    assert knowledge.zeta_one_floats(np.zeros(obs_dim, np.float32)) is not None
+    config = default_config(env_id, "kfdqn")
+    agent = build_agent(config, obs_dim, n_actions, np.random.default_rng(0), knowledge)
+    rng = np.random.default_rng(1)
+    obs_ND = (rng.uniform(-1.5, 1.5, size=(2000, obs_dim)) * np.array(scale)).astype(np.float32)
+    with torch.no_grad():
+        scores_NA = knowledge(torch.from_numpy(obs_ND)).numpy()
+    for obs, scores_A in zip(obs_ND, scores_NA, strict=True):
+        zeta_R, agent_scores_A, af = agent._knowledge_of(obs)
+        assert _same_bits(np.array(zeta_R, dtype=np.float32), knowledge.zeta_one(obs))
+        np.testing.assert_allclose(agent_scores_A, scores_A, rtol=2e-5, atol=1e-9)
+        top, second = np.sort(scores_A)[-1], np.sort(scores_A)[-2]
+        if top - second > 1e-5:
+            assert af == int(scores_A.argmax())
+
+
 def test_zeta_one_of_a_big_rule_base_runs_the_batched_kernels_bit_for_bit():
     lines = ["knowledge big for CartPole-v0"]
     for i in range(4):
@@ -157,8 +183,8 @@ def test_an_agent_with_a_dueling_or_scaled_network_keeps_the_module_call():
 
 def _hybrid_action_by_lists(scores_A, q_A, score_scale, h1, h2) -> int:
     """Eq. 16 as the general path computes it (lists of any length)."""
-    k_A = [score_scale * v for v in scores_A.tolist()]
-    q = q_A.tolist()
+    k_A = [score_scale * v for v in scores_A]
+    q = list(q_A)
     k_top, q_top = max(k_A), max(q)
     k_exp = [math.exp(v - k_top) for v in k_A]
     q_exp = [math.exp(v - q_top) for v in q]
@@ -180,4 +206,5 @@ def test_two_action_hybrid_action_equals_the_general_path_including_ties_and_nan
         if i % 13 == 0:
             scores_A[i % 2] = np.nan
         args = (1.0 if i % 2 else 2.5, *((0.1, 0.08) if i % 4 < 2 else (0.4, 0.6)))
-        assert hybrid_action(scores_A, q_A, *args) == _hybrid_action_by_lists(scores_A, q_A, *args)
+        scores, q = scores_A.tolist(), q_A.tolist()
+        assert hybrid_action(scores, q, *args) == _hybrid_action_by_lists(scores, q, *args)

@@ -27,9 +27,11 @@ evaluating the modules on every batch; with learned memberships (ζ changes) the
 modules are evaluated in full instead, and the knowledge loss goes through the Q-loss's
 backward pass.
 
-Per env step, ζ(s') comes from `FuzzyKnowledge.zeta_one` (numpy in, numpy out; for a
-small rule base it is plain Python floats, equal to `zeta` to float32 rounding) and the
-HYL target's Q_ω(s') runs a plain MLP's ops without the module calls. Every other
+Per env step, ζ(s') comes from `FuzzyKnowledge.zeta_one`. For a small rule base it is
+plain Python floats (`zeta_one_floats`, equal to `zeta` to float32 rounding), and so are
+the scores θ·ζ, a_f and the hybrid action: a numpy or torch call on a handful of numbers
+costs more than the arithmetic. The HYL target's Q_ω(s') runs a plain MLP's ops without
+the module calls. Every other
 shortcut gives exactly the numbers of the computation it replaces
 (tests/test_training_kfdqn_fast_paths.py).
 
@@ -42,6 +44,8 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Sequence
+from operator import mul
 from typing import Any
 
 import numpy as np
@@ -75,14 +79,14 @@ def hyas_action(p: float, e: float, guided: bool, af: int,
     return int(np.argmax(h1 * knowledge_probs_A + h2 * q_probs_A))
 
 
-def hybrid_action(scores_A: np.ndarray, q_A: np.ndarray, score_scale: float, h1: float,
-                  h2: float) -> int:
+def hybrid_action(scores_A: Sequence[float], q_A: Sequence[float], score_scale: float,
+                  h1: float, h2: float) -> int:
     """Eq. 16 for one state: argmax(h1·softmax(score_scale·kf) + h2·softmax(Q)), ties to
     the lowest index. Plain Python: for a handful of actions it beats array calls."""
-    k_A = scores_A.tolist()
+    k_A = list(scores_A)
     if score_scale != 1.0:  # x·1.0 is x exactly: skip it
         k_A = [score_scale * v for v in k_A]
-    q = q_A.tolist()
+    q = list(q_A)
     exp = math.exp
     if len(k_A) == 2 and len(q) == 2:
         # Two actions (CartPole): the same float operations as below, unrolled.
@@ -138,15 +142,16 @@ class KFDQNAgent(DQNAgent):
         self.stage = "guided"
         self.m = config.m_start
         # One-slot cache: (observation array, (ζ(obs), kf_θ(obs), a_f(obs))), or None.
-        self._slot: tuple[np.ndarray, tuple[np.ndarray, np.ndarray, int]] | None = None
+        self._slot: tuple[np.ndarray, tuple[Sequence[float], list[float], int]] | None = None
         # θ⁻ᵀ as one long-lived view (autograd routes its gradient to θ⁻), and the running
         # sums of the Q loss and the knowledge loss of the episode.
         self._learner_theta_T = self.learner.theta.t()
         self._loss_sums_2 = torch.zeros(2)
-        # A numpy view of θ: `load_state_dict` copies into θ in place, so it stays valid.
-        self._theta_np = self.guide.theta.detach().numpy()
-        # ζ of one numpy observation (FuzzyKnowledge has it; other modules use `zeta`).
+        # ζ of one numpy observation (FuzzyKnowledge has it; other modules use `zeta`),
+        # and, for a small rule base, as Python floats.
         self._zeta_one = getattr(self.guide, "zeta_one", None)
+        self._zeta_one_floats = getattr(self.guide, "zeta_one_floats", None)
+        self._refresh_guide_copies()
         # Eq. 13's gradient by hand (`_set_knowledge_grad`) when θ⁻ is the only learned
         # knowledge parameter and ζ(s) comes from the buffer.
         learned = [p for p in self.learner.parameters() if p.requires_grad]
@@ -166,7 +171,6 @@ class KFDQNAgent(DQNAgent):
         self._af_next_view: tuple[torch.Tensor, torch.Tensor] | None = None
         self._learner_theta = self.learner.theta  # a module attribute lookup per use
         self._learner_theta_T_data = self.learner.theta.detach().t()
-        self._af_pair = np.zeros(2, dtype=np.int64)  # the row written to the af column
 
     def _make_optimizer(self) -> torch.optim.Optimizer:
         # One Adam with a group per module: Adam is per-parameter, so this is the same
@@ -211,8 +215,7 @@ class KFDQNAgent(DQNAgent):
         """θ ← θ⁻ (through state_dict, so the module refreshes its derived constants),
         then bring every cached a_f up to date with the new θ."""
         self.guide.load_state_dict(self.learner.state_dict())
-        self._theta_np = self.guide.theta.detach().numpy()
-        self._slot = None
+        self._refresh_guide_copies()
         if self.cache_firing and self.buffer.size:
             with torch.no_grad():
                 theta_T = self.guide.theta.T
@@ -223,34 +226,47 @@ class KFDQNAgent(DQNAgent):
                 af_N2[:, 1] = (self.guide.zeta(next_obs_ND) @ theta_T).argmax(dim=1).numpy()
 
     # -- knowledge evaluation ---------------------------------------------------------
-    def _knowledge_of(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-        """(ζ(obs), kf_θ(obs), a_f(obs)) for one observation, as numpy / int. One slot
-        of cache keyed by the array's identity: the s' of a step is the s of the next
-        (the loop owns these arrays and never mutates them), so ζ is computed once per
-        env step."""
+    def _refresh_guide_copies(self) -> None:
+        """Re-read θ after it changed (sync, checkpoint load): a numpy view (stays valid,
+        as θ is copied into in place, but is cheap to take again) and its rows as Python
+        floats, and forget the cached knowledge of the last observation."""
+        self._theta_np = self.guide.theta.detach().numpy()
+        self._theta_rows = self._theta_np.astype(np.float64).tolist()
+        self._slot = None
+
+    def _knowledge_of(self, obs: np.ndarray) -> tuple[Sequence[float], list[float], int]:
+        """(ζ(obs), kf_θ(obs), a_f(obs)) for one observation: ζ as numpy or a list of
+        floats, the scores as a list of floats. One slot of cache keyed by the array's
+        identity: the s' of a step is the s of the next (the loop owns these arrays and
+        never mutates them), so ζ is computed once per env step."""
         slot = self._slot
         if slot is not None and obs is slot[0]:
             return slot[1]
-        if self._zeta_one is not None:
-            zeta_R = self._zeta_one(obs)  # a fresh array: no copy
+        zeta_R = self._zeta_one_floats(obs) if self._zeta_one_floats is not None else None
+        if zeta_R is not None:
+            # Small rule base: θ·ζ in double precision, as A dot products of R floats.
+            scores_A = [sum(map(mul, row, zeta_R)) for row in self._theta_rows]
         else:
-            with torch.no_grad():
-                zeta_R = self.guide.zeta(obs_tensor(obs)).numpy()[0]
-        scores_A = self._theta_np @ zeta_R
-        knowledge = (zeta_R, scores_A, int(scores_A.argmax()))
+            if self._zeta_one is not None:
+                zeta_R = self._zeta_one(obs)  # a fresh array: no copy
+            else:
+                with torch.no_grad():
+                    zeta_R = self.guide.zeta(obs_tensor(obs)).numpy()[0]
+            scores_A = (self._theta_np @ zeta_R).tolist()
+        knowledge = (zeta_R, scores_A, _argmax(scores_A))
         self._slot = (obs, knowledge)
         return knowledge
 
-    def _guide_scores_A(self, obs: np.ndarray) -> np.ndarray:
-        """kf_θ(obs) for one observation, as numpy (single-row work is cheaper there)."""
+    def _guide_scores_A(self, obs: np.ndarray) -> list[float]:
+        """kf_θ(obs) for one observation, as floats (single-row work is cheaper there)."""
         if self.cache_firing:
             return self._knowledge_of(obs)[1]
         with torch.no_grad():
-            return self.guide(obs_tensor(obs))[0].numpy()
+            return self.guide(obs_tensor(obs)).tolist()[0]
 
-    def _q_values_A(self, obs: np.ndarray) -> np.ndarray:
+    def _q_values_A(self, obs: np.ndarray) -> list[float]:
         with torch.no_grad():
-            return self.q_net(obs_tensor(obs)).numpy()[0]
+            return self.q_net(obs_tensor(obs)).tolist()[0]
 
     # -- acting ---------------------------------------------------------------------------
     def act(self, obs: np.ndarray) -> int:
@@ -261,7 +277,7 @@ class KFDQNAgent(DQNAgent):
             _, scores_A, af = self._knowledge_of(obs)
         else:
             scores_A = self._guide_scores_A(obs)
-            af = int(scores_A.argmax())
+            af = _argmax(scores_A)
         if p < self.config.hyas_eps or self.stage == "guided":  # Algorithm 1, lines 1–5
             return af
         return hybrid_action(scores_A, self._q_values_A(obs), self.score_scale,  # line 7
@@ -271,22 +287,21 @@ class KFDQNAgent(DQNAgent):
         """`agent`: the hybrid action without HYAS's e-branch (argmax Q under no-hyas);
         `q`: argmax Q_ω; `knowledge`: a_f."""
         if policy == "knowledge":
-            return int(self._guide_scores_A(obs).argmax())
+            return _argmax(self._guide_scores_A(obs))
         q_A = self._q_values_A(obs)
         if policy == "q" or not self.use_hyas:
-            return int(q_A.argmax())
+            return _argmax(q_A)
         return hybrid_action(self._guide_scores_A(obs), q_A, self.score_scale, self.config.h1,
                              self.config.h2)
 
     # -- learning ---------------------------------------------------------------------------
-    def _extra_columns(self, obs: np.ndarray, next_obs: np.ndarray) -> dict[str, np.ndarray]:
+    def _extra_columns(self, obs: np.ndarray,
+                       next_obs: np.ndarray) -> dict[str, Sequence[float] | tuple[int, int]]:
         if not self.cache_firing:
             return {}
         zeta_R, _, af = self._knowledge_of(obs)
-        af_pair = self._af_pair  # copied into the buffer by `add`
-        af_pair[0] = af
-        af_pair[1] = self._knowledge_of(next_obs)[2]
-        return {"zeta": zeta_R, "af": af_pair}
+        # `add` writes these into the buffer's float32 / int64 rows.
+        return {"zeta": zeta_R, "af": (af, self._knowledge_of(next_obs)[2])}
 
     def _knowledge_actions(self, batch: dict[str, torch.Tensor], which: str) -> torch.Tensor:
         """a_f of the batch's s (`which="obs"`) or s' (`"next_obs"`) under the guide's θ."""
@@ -406,15 +421,18 @@ class KFDQNAgent(DQNAgent):
 
     def load_acting_state(self, state: dict[str, Any]) -> None:
         super().load_acting_state(state)
-        self._theta_np = self.guide.theta.detach().numpy()
-        self._slot = None
+        self._refresh_guide_copies()
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
         self.guide.load_state_dict(state["guide"])
         self.learner.load_state_dict(state["learner"])
-        self._theta_np = self.guide.theta.detach().numpy()
-        self._slot = None
+        self._refresh_guide_copies()
+
+
+def _argmax(values: list[float]) -> int:
+    """The index of the largest value, ties to the lowest index (as `np.argmax`)."""
+    return values.index(max(values))
 
 
 def _plain_layers(net: torch.nn.Module) -> list[tuple[torch.Tensor, torch.Tensor] | None] | None:

@@ -608,6 +608,18 @@ class FuzzyKnowledge(nn.Module):
                 return self.zeta(obs_1D).numpy()[0]
         return fast(obs_D)
 
+    def zeta_one_floats(self, obs_D: np.ndarray) -> list[float] | None:
+        """ζ of one observation [D] as a list of Python floats in double precision, for a
+        small frozen AND-of-gaussians file (`zeta_one` is these values rounded to the
+        module's dtype); None for any other file, which takes `zeta_one`.
+
+        For a rule base this small, the agent's per-step work (scores, argmax, the
+        hybrid action) is cheaper in floats than in a handful of numpy calls."""
+        fast = self._fast_one
+        if not isinstance(fast, _ScalarFiring) or obs_D.shape != (self._obs_dim,):
+            return None
+        return fast.floats(obs_D)
+
     def memberships(self, obs_BD: torch.Tensor) -> torch.Tensor:
         """Membership of every (input, set) [B, S], in `set_names` order."""
         obs_BD, single = self._prepare(obs_BD)
@@ -724,7 +736,8 @@ class _ScalarFiring:
                                   strict=True))
         return cls(terms, rules, post_pairs, eps, dtype)
 
-    def __call__(self, obs_D: np.ndarray) -> np.ndarray:
+    def floats(self, obs_D: np.ndarray) -> list[float]:
+        """ζ of one observation as Python floats, in double precision (not rounded)."""
         obs = obs_D.tolist()
         exponents = [k * (obs[i] - c) ** 2 for i, c, k in self.terms]
         pick, exp = exponents.__getitem__, math.exp
@@ -732,7 +745,10 @@ class _ScalarFiring:
         if self.post is not None:
             firing = [o + f * k for f, (o, k) in zip(firing, self.post, strict=True)]
         scale = 1.0 / (sum(firing) + self.eps)
-        return np.array([f * scale for f in firing], dtype=self.dtype)
+        return [f * scale for f in firing]
+
+    def __call__(self, obs_D: np.ndarray) -> np.ndarray:
+        return np.array(self.floats(obs_D), dtype=self.dtype)
 
 
 class _TensorFiring:
