@@ -122,6 +122,22 @@ def test_play_with_an_unknown_env_fails_cleanly(capsys) -> None:
     assert "CartPole" in captured.err and "Traceback" not in captured.err
 
 
+def test_play_without_an_env_anywhere_asks_for_one_or_reports_the_broken_file(
+    tmp_path: Path, capsys
+) -> None:
+    headerless = tmp_path / "plain.kfr"
+    headerless.write_text(CARTPOLE.read_text().replace(" for CartPole-v0", "", 1))
+    assert main(["play", "--rules", str(headerless), "--episodes", "1"]) == 2
+    assert "no env: pass --env ID" in capsys.readouterr().err
+
+    broken = tmp_path / "broken.kfr"
+    broken.write_text(headerless.read_text() + "rule oops: IF pole_angle IS THEN\n")
+    line = len(broken.read_text().splitlines())
+    assert main(["play", "--rules", str(broken), "--episodes", "1"]) == 1
+    err = capsys.readouterr().err
+    assert f"broken.kfr:{line}:" in err and "no env" not in err and "Traceback" not in err
+
+
 # --- explain -----------------------------------------------------------------
 
 

@@ -68,6 +68,23 @@ def test_rules_that_do_not_fit_the_env_stop_before_training(tmp_path, capsys):
     assert not out.exists()
 
 
+def test_rules_without_an_env_in_the_header_need_env_or_say_what_is_broken(tmp_path, capsys):
+    # A file that names no env: a sound one asks for --env; a broken one reports its
+    # diagnostics (file, line, column) rather than "no env".
+    headerless = tmp_path / "plain.kfr"
+    headerless.write_text(CARTPOLE.read_text().replace(" for CartPole-v0", "", 1))
+    assert main(["train", "--rules", str(headerless), "--out", str(tmp_path / "r")]) == 2
+    assert "no env given" in capsys.readouterr().err
+
+    broken = tmp_path / "broken.kfr"
+    broken.write_text(headerless.read_text() + "rule oops: IF pole_angle IS THEN\n")
+    line = len(broken.read_text().splitlines())
+    assert main(["train", "--rules", str(broken), "--out", str(tmp_path / "r")]) == 1
+    err = capsys.readouterr().err
+    assert f"broken.kfr:{line}:" in err and "no env" not in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()
+
+
 def test_unknown_env_names_close_ones(tmp_path, capsys):
     assert main(["train", "--algo", "dqn", "--env", "CartPol-v0", "--out",
                  str(tmp_path / "r")]) == 1

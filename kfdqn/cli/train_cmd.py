@@ -40,6 +40,7 @@ def register(app: typer.Typer) -> None:
         Config: the env's paper defaults, then --config, then --set, then --episodes /
         --seed. The run directory gets config.toml, rules.kfr, metrics.jsonl,
         checkpoints/ and summary.json."""
+        from kfdqn.dsl import named_env
         from kfdqn.training.config import (
             ALGORITHMS,
             TrainConfig,
@@ -48,7 +49,7 @@ def register(app: typer.Typer) -> None:
             parse_set_options,
             read_toml,
         )
-        from kfdqn.training.run import default_run_dir, rules_env_id, train
+        from kfdqn.training.run import default_run_dir, train
 
         if resume:
             if out is None:
@@ -76,7 +77,7 @@ def register(app: typer.Typer) -> None:
                              hint="one of " + ", ".join(ALGORITHMS))
         env_id = env or overrides.get("env_id") or file_values.get("env_id")
         if env_id is None and rules is not None:
-            env_id = rules_env_id(rules)
+            env_id = named_env(rules)  # the file is checked against it later
         if env_id is None:
             raise UsageError("no env given",
                              hint="pass --env ID, or name it in the rule file's header "

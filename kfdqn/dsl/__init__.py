@@ -149,6 +149,16 @@ def header_env(path: str | Path) -> str | None:
     return header_env_id(text) if text is not None else None
 
 
+def named_env(path: str | Path) -> str | None:
+    """The env a rule file's header names, or None. A file whose header names none is
+    checked in full first: a broken file's diagnostics say more than "no env". Raises
+    UnreadableFileError or DiagnosticsError."""
+    named = header_env(path)
+    if named is None:
+        load_file(path)
+    return named
+
+
 def dumps(tree: KnowledgeFile) -> str:
     """The canonical text of a tree, comments kept, items in their order."""
     from kfdqn.dsl.printer import dumps as _dumps

@@ -23,22 +23,19 @@ class LoadedKnowledge:
 def resolve_env_id(path: Path, env_id: str | None, required: bool) -> str | None:
     """`--env` if given, else the file's `knowledge NAME for ENV_ID` (read without
     checking the file: it is checked once, against the env's spaces, afterwards)."""
-    from kfdqn.dsl import header_env
+    from kfdqn.dsl import header_env, named_env
 
     if env_id:
         return env_id
-    named = header_env(path)
-    if named is not None:
-        return named
-    if required:
-        from kfdqn.dsl import load_file
-
-        load_file(path)  # a broken file: its diagnostics say more than "no env"
+    if not required:
+        return header_env(path)
+    named = named_env(path)
+    if named is None:
         raise UsageError(
             "no env: pass --env ID (the rule file names none in its header)",
             hint="e.g. --env CartPole-v0, or write `knowledge NAME for CartPole-v0`",
         )
-    return None
+    return named
 
 
 def load_knowledge(

@@ -84,17 +84,6 @@ def compile_rules(tree, n_actions: int, obs_dim: int, config: TrainConfig):
                              learn_memberships=config.learn_memberships)
 
 
-def rules_env_id(rules_path: Path) -> str | None:
-    """The env a rule file names in its `knowledge NAME for ENV` header, if any (the
-    file is checked in full later, against that env)."""
-    from kfdqn.dsl import header_env, load_file
-
-    named = header_env(Path(rules_path))
-    if named is None:
-        load_file(Path(rules_path))  # a broken file: its diagnostics say more than "no env"
-    return named
-
-
 def write_learned_rules(run_dir: Path, agent, rules_text: str) -> ExportResult:
     """Write the guiding knowledge's learned values into the run's rule text, saved as
     `learned.kfr` (comments and layout kept: `kfdqn.export.export_text`). Returns the
