@@ -31,9 +31,8 @@ Per env step, ζ(s') comes from `FuzzyKnowledge.zeta_one`. For a small rule base
 plain Python floats (`zeta_one_floats`, equal to `zeta` to float32 rounding), and so are
 the scores θ·ζ, a_f and the hybrid action: a numpy or torch call on a handful of numbers
 costs more than the arithmetic. The HYL target's Q_ω(s') runs a plain MLP's ops without
-the module calls. Every other
-shortcut gives exactly the numbers of the computation it replaces
-(tests/test_training_kfdqn_fast_paths.py).
+the module calls. Every other shortcut gives exactly the numbers of the computation it
+replaces (tests/test_training_kfdqn_fast_paths.py).
 
 The knowledge's softmax is softmax(score_scale · scores), as `FuzzyKnowledge.probs`;
 a_f = argmax of the scores (softmax with a positive scale keeps the argmax; ties go to
