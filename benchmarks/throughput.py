@@ -5,10 +5,12 @@ Each algorithm runs the real agent code (act + store + one update per step at ba
 (updates are running the whole time; KFDQN in its stage 2, HYAS + HYL + knowledge
 update), single thread, in this one process. The two algorithms alternate in chunks of
 `--chunk` steps (125: short enough that a burst of load from outside this process lands
-on both alike; with 500, the ratio of one seed moved by ±0.05 between reruns). Several seeds;
-the median and spread are printed (and written as JSON with --out), both per wall
-second and per CPU second of this process (the CPU figure is the steadier one on a
-busy machine).
+on both alike; with 500, the ratio of one seed moved by ±0.05 between reruns). Several seeds,
+and with `--repeats` the whole measurement several times over (the host's speed drifts
+by tens of percent within minutes here, and the ratio with it); the median and spread
+over every (repeat, seed) run are printed (and written as JSON with --out), both per
+wall second and per CPU second of this process (the CPU figure is the steadier one on
+a busy machine).
 
     .venv/bin/python benchmarks/throughput.py --env CartPole-v0 --rules rules/cartpole.kfr
 """
@@ -92,6 +94,8 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--chunk", type=int, default=125,
                         help="env steps per turn of each algorithm")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="measure every seed this many times over")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
     import torch
@@ -101,7 +105,14 @@ def main() -> int:
     ratios: list[float] = []
     cpu_ratios: list[float] = []
     chunk = max(1, args.chunk)
-    for seed in range(args.seeds):
+    runs = [(repeat, seed) for repeat in range(max(1, args.repeats))
+            for seed in range(args.seeds)]
+    from rich.console import Console
+    from rich.progress import track
+
+    progress = track(runs, description=f"{args.env}: timing", transient=True,
+                     console=Console(stderr=True))
+    for _, seed in progress:
         runners = {algo: Runner(algo, args.env, args.rules, seed) for algo in results}
         wall = dict.fromkeys(results, 0.0)
         cpu = dict.fromkeys(results, 0.0)
@@ -127,19 +138,20 @@ def main() -> int:
     cpu_ratio = statistics.median(cpu_ratios)
     report = {
         "env": args.env, "rules": str(args.rules), "steps_per_run": args.steps, "chunk": chunk,
-        "seeds": list(range(args.seeds)), "steps_per_second": table,
-        "kfdqn_over_dqn": ratio, "kfdqn_over_dqn_per_seed": ratios,
+        "seeds": list(range(args.seeds)), "repeats": max(1, args.repeats),
+        "runs": [{"repeat": r, "seed": s} for r, s in runs], "steps_per_second": table,
+        "kfdqn_over_dqn": ratio, "kfdqn_over_dqn_per_run": ratios,
         "steps_per_cpu_second": cpu_table, "kfdqn_over_dqn_cpu": cpu_ratio,
-        "kfdqn_over_dqn_cpu_per_seed": cpu_ratios, "torch": torch.__version__,
+        "kfdqn_over_dqn_cpu_per_run": cpu_ratios, "torch": torch.__version__,
         "python": platform.python_version(), "machine": platform.machine(),
     }
     for algo, row in table.items():
         c = cpu_table[algo]
         print(f"{algo:6s} median {row['median']:7.0f} steps/s wall (min {row['min']:.0f}, "
               f"max {row['max']:.0f});  {c['median']:7.0f} steps per CPU-second "
-              f"(min {c['min']:.0f}, max {c['max']:.0f});  {args.seeds} seeds x {args.steps}")
-    print(f"KFDQN / DQN = {ratio:.2f} wall, {cpu_ratio:.2f} CPU (median over seeds; "
-          "per seed wall " + ", ".join(f"{r:.2f}" for r in ratios) + ")")
+              f"(min {c['min']:.0f}, max {c['max']:.0f});  {len(runs)} runs x {args.steps}")
+    print(f"KFDQN / DQN = {ratio:.3f} wall, {cpu_ratio:.3f} CPU (median over {len(runs)} "
+          "runs; per run wall " + ", ".join(f"{r:.2f}" for r in ratios) + ")")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(report, indent=2) + "\n")
