@@ -120,3 +120,16 @@ def test_resume_needs_out_and_keeps_the_saved_config(tmp_path, capsys):
     assert main(["train", "--resume", "--out", str(out), "--set", "gamma=0.5"]) == 2
     assert main(["train", "--resume", "--out", str(out), "--episodes", "4", "--quiet"]) == 0
     assert len((out / "metrics.jsonl").read_text().splitlines()) == 4
+
+
+def test_resuming_a_kfdqn_run_whose_rule_file_is_gone_says_which_file(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--rules", str(CARTPOLE), "--episodes", "2", "--out", str(out),
+                 *FAST]) == 0
+    metrics = (out / "metrics.jsonl").read_text()
+    (out / "rules.kfr").unlink()
+    capsys.readouterr()
+    assert main(["train", "--resume", "--out", str(out), "--episodes", "3", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert f"{out / 'rules.kfr'}: no such file" in err and "Traceback" not in err
+    assert (out / "metrics.jsonl").read_text() == metrics  # nothing ran, nothing lost

@@ -189,6 +189,12 @@ def train(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: b
         knowledge = tree = None
         rules_bytes = b""
         if config.algo == "kfdqn":
+            if rules_path is None and resume:
+                # The run keeps the exact rule text it trained on; without it the
+                # checkpoint's knowledge has no file to be checked against or exported to.
+                raise UsageError(f"{run_rules}: no such file; a KFDQN run resumes from the "
+                                 "rules it was started with",
+                                 hint=f"put the run's rule file back as {run_rules}")
             if rules_path is None:
                 raise UsageError("KFDQN needs a rule file", hint="pass --rules FILE.kfr")
             tree = load_rules(rules_path, env)
