@@ -51,3 +51,10 @@ class ConfigError(KfdqnError):
 
 class TrainingDiverged(KfdqnError):
     """Training produced a NaN/inf loss; the last good checkpoint is kept."""
+
+
+class Interrupted(KfdqnError):
+    """The user stopped a long command (Ctrl-C); the hint says how to pick it up.
+    Exit code 130, the shell's code for an interrupt."""
+
+    exit_code = 130

@@ -133,3 +133,17 @@ def test_resuming_a_kfdqn_run_whose_rule_file_is_gone_says_which_file(tmp_path, 
     err = capsys.readouterr().err
     assert f"{out / 'rules.kfr'}: no such file" in err and "Traceback" not in err
     assert (out / "metrics.jsonl").read_text() == metrics  # nothing ran, nothing lost
+
+
+def test_ctrl_c_during_training_says_how_to_resume(tmp_path, capsys, monkeypatch):
+    import kfdqn.training.run as run
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run, "train", interrupted)
+    out = tmp_path / "run"
+    assert main(["train", "--rules", str(CARTPOLE), "--out", str(out), *FAST]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted" in err and f"kfdqn train --out {out} --resume" in err
+    assert "Traceback" not in err

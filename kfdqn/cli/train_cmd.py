@@ -49,7 +49,7 @@ def register(app: typer.Typer) -> None:
             parse_set_options,
             read_toml,
         )
-        from kfdqn.training.run import default_run_dir, train
+        from kfdqn.training.run import default_run_dir
 
         if resume:
             if out is None:
@@ -65,7 +65,7 @@ def register(app: typer.Typer) -> None:
             base = load_config_file(out / CONFIG_NAME, base=TrainConfig())
             if episodes is not None:
                 base.episodes = episodes
-            summary = train(base, None, out, resume=True, progress=not quiet)
+            summary = _train(base, None, out, resume=True, quiet=quiet)
             _report(summary, out, base.knowledge_anchor)
             return
 
@@ -97,8 +97,21 @@ def register(app: typer.Typer) -> None:
             sys.stderr.write(f"note: {chosen_algo} does not use rules; {rules} is ignored\n")
             rules = None
         run_dir = out if out is not None else default_run_dir(config)
-        summary = train(config, rules, run_dir, resume=False, progress=not quiet)
+        summary = _train(config, rules, run_dir, resume=False, quiet=quiet)
         _report(summary, run_dir, config.knowledge_anchor)
+
+
+def _train(config, rules: Path | None, run_dir: Path, resume: bool, quiet: bool) -> dict:
+    """`kfdqn.training.run.train`, with Ctrl-C turned into how to carry on: the run
+    directory keeps its last checkpoint, and --resume continues from it."""
+    from kfdqn.errors import Interrupted
+    from kfdqn.training.run import train
+
+    try:
+        return train(config, rules, run_dir, resume=resume, progress=not quiet)
+    except KeyboardInterrupt:
+        raise Interrupted(f"interrupted; {run_dir} keeps what its last checkpoint saved",
+                          hint=f"continue with `kfdqn train --out {run_dir} --resume`") from None
 
 
 def _report(summary: dict, run_dir: Path, knowledge_anchor: float) -> None:
