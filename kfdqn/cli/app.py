@@ -63,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
         # value; usage errors are raised as (typer's vendored) click exceptions.
         code = command.main(args=argv, prog_name="kfdqn", standalone_mode=False)
         if isinstance(code, int):
+            if code == 130:  # typer turns Ctrl-C into a silent Exit(130)
+                sys.stderr.write("interrupted\n")
             return code
     except KfdqnError as error:
         if os.environ.get("KFDQN_DEBUG"):
