@@ -6,7 +6,7 @@
 #
 #   benchmarks/robot.sh                  # both envs
 #   SEEDS=5 benchmarks/robot.sh robot-goal
-#   EPISODES=200 benchmarks/robot.sh     # what benchmarks/RESULTS.md ran (CPU time)
+#   SEEDS=5 EPISODES=200 benchmarks/robot.sh robot-goal   # what benchmarks/RESULTS.md ran for it
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
