@@ -226,9 +226,8 @@ class KFDQNAgent(DQNAgent):
 
     # -- knowledge evaluation ---------------------------------------------------------
     def _refresh_guide_copies(self) -> None:
-        """Re-read θ after it changed (sync, checkpoint load): a numpy view (stays valid,
-        as θ is copied into in place, but is cheap to take again) and its rows as Python
-        floats, and forget the cached knowledge of the last observation."""
+        """Take θ again after it changed (sync, checkpoint load): as a numpy view and as
+        rows of Python floats. Forget the cached knowledge of the last observation."""
         self._theta_np = self.guide.theta.detach().numpy()
         self._theta_rows = self._theta_np.astype(np.float64).tolist()
         self._slot = None
