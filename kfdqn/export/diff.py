@@ -157,24 +157,25 @@ def _views(tree: ast.KnowledgeFile) -> list[_RuleView]:
     return views
 
 
+def _top_actions(view: _RuleView) -> list[str]:
+    """The actions the rule scores highest, in declaration order; none when it scores
+    every action the same."""
+    if not view.scores or len(set(view.scores.values())) == 1:
+        return []
+    top = max(view.scores.values())
+    return [name for name, value in view.scores.items() if value == top]
+
+
 def _preferred(view: _RuleView) -> str | None:
     """The action the rule scores highest (the first declared on a tie among the top),
     or None when it scores every action the same."""
-    if not view.scores or len(set(view.scores.values())) == 1:
-        return None
-    top = max(view.scores.values())
-    return next(name for name, value in view.scores.items() if value == top)
+    return next(iter(_top_actions(view)), None)
 
 
 def _favoured(views: list[_RuleView]) -> set[str]:
     """Actions some rule scores highest, ties included: the lint's KFR208 reading of
     "favoured", so the diff and the lint agree on which actions lost every rule."""
-    out: set[str] = set()
-    for view in views:
-        if view.scores and len(set(view.scores.values())) > 1:
-            top = max(view.scores.values())
-            out.update(name for name, value in view.scores.items() if value == top)
-    return out
+    return {name for view in views for name in _top_actions(view)}
 
 
 def _match(a: list[_RuleView], b: list[_RuleView]) -> list[tuple[int | None, int | None]]:
