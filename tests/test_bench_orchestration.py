@@ -112,6 +112,22 @@ def test_plan_gives_each_algorithm_and_seed_its_own_run_dir(tmp_path, rules):
     assert all(job.rules_path is None for job in jobs if job.algo == "dqn")
 
 
+def test_first_seed_moves_training_and_test_seeds_together(tmp_path):
+    # A tuning sweep on seeds 100.. must share no training or test seed with the
+    # reported bench on seeds 0..9.
+    jobs = plan_jobs(env_id="CartPole-v0", algos=["dqn"], seeds=2, out_dir=tmp_path,
+                     episodes=5, test_episodes=3, rules_path=None, first_seed=100)
+    assert [job.seed for job in jobs] == [100, 101]
+    assert [job.name for job in jobs] == ["dqn-seed100", "dqn-seed101"]
+    assert [job.test_seed for job in jobs] == [TEST_SEED_OFFSET + 100, TEST_SEED_OFFSET + 101]
+
+
+def test_first_seed_that_reaches_the_test_seeds_is_refused(tmp_path):
+    with pytest.raises(UsageError, match="--first-seed must be between 0 and 9998"):
+        plan_jobs(env_id="CartPole-v0", algos=["dqn"], seeds=2, out_dir=tmp_path,
+                  episodes=5, test_episodes=3, rules_path=None, first_seed=9999)
+
+
 def test_unknown_algorithm_names_close_ones():
     with pytest.raises(UsageError, match="unknown algorithm 'dueling'") as caught:
         parse_algos("kfdqn,dueling")

@@ -22,8 +22,9 @@ NEEDS_RULES = ("kfdqn", KNOWLEDGE)
 # The design's four KFDQN ablations; each is a KFDQN run with one part switched off.
 ABLATIONS = ("no-hyas", "no-hyl", "no-update", "no-pretrain")
 
-# Test episodes use env seeds the training never saw: training seeds are small (0..N-1),
-# test seeds are offset far away from them.
+# Test episodes use env seeds the training never saw: training seeds are small (0..N-1,
+# or first_seed.. for a bench that must not share seeds with another, such as a tuning
+# sweep), test seeds are offset far away from them.
 TEST_SEED_OFFSET = 10_000
 
 
@@ -82,12 +83,17 @@ def parse_algos(text: str) -> list[str]:
 
 def plan_jobs(*, env_id: str, algos: Sequence[str], seeds: int, out_dir: Path,
               episodes: int | None, test_episodes: int, rules_path: Path | None,
-              ablations: bool = False, overrides: Sequence[str] = ()) -> list[RunJob]:
-    """Every (algorithm, seed) and, with `ablations`, every (KFDQN ablation, seed).
+              ablations: bool = False, overrides: Sequence[str] = (),
+              first_seed: int = 0) -> list[RunJob]:
+    """Every (algorithm, seed) and, with `ablations`, every (KFDQN ablation, seed), for
+    the seeds first_seed … first_seed + seeds − 1.
     Jobs are ordered seed-major so that an interrupted bench has finished whole seeds
     of every algorithm rather than all seeds of the first one."""
     if seeds < 1:
         raise UsageError("--seeds must be at least 1")
+    if not 0 <= first_seed <= TEST_SEED_OFFSET - seeds:
+        raise UsageError(f"--first-seed must be between 0 and {TEST_SEED_OFFSET - seeds}",
+                         hint="test seeds start at 10,000 + seed; training seeds stay below")
     if episodes is not None and episodes < 1:
         raise UsageError("--episodes must be at least 1")
     variants: list[tuple[str, str | None]] = [(algo, None) for algo in algos]
@@ -99,7 +105,7 @@ def plan_jobs(*, env_id: str, algos: Sequence[str], seeds: int, out_dir: Path,
     digest = _digest(rules_path) if rules_path is not None else None
     runs_dir = Path(out_dir) / "runs"
     jobs = []
-    for seed in range(seeds):
+    for seed in range(first_seed, first_seed + seeds):
         for algo, ablation in variants:
             uses_rules = algo in NEEDS_RULES
             job = RunJob(

@@ -264,13 +264,15 @@ def render_markdown(results: dict[str, Any], spec: MetricSpec) -> str:
     labels = list(aggregated)
     v = results["versions"]
     m = results["machine"]
+    first_seed = settings.get("first_seed", 0)  # results.json written before it existed
     lines = [
         f"# Bench: {settings['env_id']}",
         "",
         f"Command: `{settings['command']}`",
         "",
-        f"- seeds: {settings['seeds']} (training seeds 0…{settings['seeds'] - 1}; test "
-        f"seeds {settings['test_seed_offset']}+seed, never used in training)",
+        f"- seeds: {settings['seeds']} (training seeds {first_seed}…"
+        f"{first_seed + settings['seeds'] - 1}; test seeds {settings['test_seed_offset']}"
+        "+seed, never used in training)",
         f"- training episodes: {settings['episodes'] or 'config default'}; test episodes "
         f"per run: {settings['test_episodes']} (greedy)",
         f"- rules: {settings['rules'] or '–'}"

@@ -33,6 +33,7 @@ class BenchOptions:
     out_dir: Path
     rules_path: Path | None = None
     seeds: int = 10
+    first_seed: int = 0
     episodes: int | None = None
     test_episodes: int = 100
     ablations: bool = False
@@ -69,7 +70,8 @@ def run_bench(options: BenchOptions, *, job_fn: JobFunction = execute_job,
     jobs = plan_jobs(env_id=options.env_id, algos=options.algos, seeds=options.seeds,
                      out_dir=out_dir, episodes=options.episodes,
                      test_episodes=options.test_episodes, rules_path=options.rules_path,
-                     ablations=options.ablations, overrides=options.overrides)
+                     ablations=options.ablations, overrides=options.overrides,
+                     first_seed=options.first_seed)
     _check_before_running(options.env_id, jobs)
     out_dir.mkdir(parents=True, exist_ok=True)
     with _exclusive(out_dir):
@@ -107,6 +109,7 @@ def _run_locked(options: BenchOptions, jobs: list[RunJob], job_fn: JobFunction,
     settings = {
         "command": options.command, "env_id": options.env_id, "algos": list(options.algos),
         "ablations": options.ablations, "seeds": options.seeds,
+        "first_seed": options.first_seed,
         "episodes": options.episodes, "test_episodes": options.test_episodes,
         "test_seed_offset": TEST_SEED_OFFSET,
         "rules": str(options.rules_path) if options.rules_path else None,

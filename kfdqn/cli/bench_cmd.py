@@ -42,6 +42,9 @@ def register(app: typer.Typer) -> None:
             "--algos", help="Comma-separated: kfdqn, dqn, double-dqn, dueling-dqn, "
             "reinforce, actor-critic, knowledge.")] = "kfdqn,dqn,double-dqn,dueling-dqn,knowledge",
         seeds: Annotated[int, typer.Option("--seeds", help="Seeds per algorithm (0…N-1).")] = 10,
+        first_seed: Annotated[int, typer.Option(
+            "--first-seed", help="Start the seeds here (S…S+N-1), e.g. to tune on seeds "
+            "that the reported bench does not use.")] = 0,
         episodes: Annotated[int | None, typer.Option(
             "--episodes", help="Training episodes (default: the env's config).")] = None,
         test_episodes: Annotated[int, typer.Option(
@@ -74,6 +77,7 @@ def register(app: typer.Typer) -> None:
                 sys.stderr.write(f"using rules {rules}\n")
         options = BenchOptions(
             env_id=env, algos=names, out_dir=out, rules_path=rules, seeds=seeds,
+            first_seed=first_seed,
             episodes=episodes, test_episodes=test_episodes, ablations=ablations,
             workers=workers, backend=backend, address=address,
             overrides=tuple(set_values or ()),
@@ -95,6 +99,8 @@ def _command_line(options) -> str:
     """The bench as one command line (recorded in results.md so it can be rerun)."""
     parts = ["kfdqn", "bench", "--env", options.env_id, "--algos", ",".join(options.algos),
              "--seeds", str(options.seeds)]
+    if options.first_seed:
+        parts += ["--first-seed", str(options.first_seed)]
     if options.rules_path is not None:
         parts += ["--rules", str(options.rules_path)]
     if options.episodes is not None:
