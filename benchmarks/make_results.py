@@ -1,6 +1,6 @@
 """Write benchmarks/RESULTS.md: the paper's numbers beside ours, from the benches in
 benchmarks/results/<env>/results.json (made by classic_control.sh, ablations.sh,
-robot.sh). Nothing here is measured: an env without results says so.
+robot.sh, tune_dqn.py). Nothing here is measured: an env without results says so.
 
     .venv/bin/python benchmarks/make_results.py [--results benchmarks/results]
 
@@ -284,20 +284,64 @@ def ablation_section(env_id: str, results: dict, baselines: dict | None,
         sources.append(("dqn", baselines))
     claims = PAPER_ABLATION_CLAIMS.get(env_id, {})
     for label, source in sources:
-        cells = []
-        for key, _, kind in columns:
-            values = [None if x is MISSING else x for x in per_seed(source, label, key)]
-            present = [x for x in values if x is not None]
-            if present:
-                q1, median, q3 = np.percentile(present, [25, 50, 75])
-                cells.append(f"{fmt(median, kind)} [{fmt(q1, kind)}–{fmt(q3, kind)}] "
-                             f"({len(present)}/{len(values)})")
-            else:
-                cells.append(f"never (0/{len(values)})")
+        cells = figure_cells(source, label, columns)
         seeds = len(per_seed(source, label, columns[0][0]))
         name = label if source is results else f"{label} (main bench, {seeds} seeds)"
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {claims.get(label, '')} |")
     lines += ["", f"All tables and figures: [{report_path}]({report_path})", ""]
+    return lines
+
+
+def figure_cells(source: dict, label: str, columns: list[tuple[str, str, str]]) -> list[str]:
+    """One table row's cells: per figure, `median [q1–q3] (k/n)` over the label's seeds."""
+    cells = []
+    for key, _, kind in columns:
+        values = [None if x is MISSING else x for x in per_seed(source, label, key)]
+        present = [x for x in values if x is not None]
+        if present:
+            q1, median, q3 = np.percentile(present, [25, 50, 75])
+            cells.append(f"{fmt(median, kind)} [{fmt(q1, kind)}–{fmt(q3, kind)}] "
+                         f"({len(present)}/{len(values)})")
+        else:
+            cells.append(f"never (0/{len(values)})")
+    return cells
+
+
+TUNED_LABELS = {
+    "kfdqn": "KFDQN (paper's settings)",
+    "dqn": "DQN (paper's settings)",
+    "dqn-tuned": "DQN, tuned",
+    "knowledge": "rules alone",
+}
+
+
+def tuned_section(env_id: str, results: dict, tuning_path: str, figure_path: str | None,
+                  report_path: str, findings: str | None = None) -> list[str]:
+    """KFDQN beside a DQN tuned on held-out seeds (benchmarks/tune_dqn.py)."""
+    columns = ABLATION_FIGURES.get(env_id)
+    if not columns:
+        return []
+    s = results["settings"]
+    lines = [f"### {env_id}: KFDQN against a tuned DQN", ""]
+    if findings:
+        lines += [findings.strip(), ""]
+    lines += [
+        f"Command: `{s['command']}`. DQN's settings were chosen on seeds the table does "
+        f"not use ([the tuning]({tuning_path})). Chosen: `{s['tuned_candidate']}`, that "
+        "is " + (", ".join(f"`{item}`" for item in s["tuned_overrides"]) or "no change")
+        + " over the paper's settings.",
+        "",
+        "| algorithm | " + " | ".join(title for _, title, _ in columns) + " |",
+        "|---|" + "---|" * len(columns),
+    ]
+    labels = [label for label in TUNED_LABELS if label in results["algorithms"]]
+    for label in labels + sorted(set(results["algorithms"]) - set(labels)):
+        cells = figure_cells(results, label, columns)
+        lines.append(f"| {TUNED_LABELS.get(label, label)} | " + " | ".join(cells) + " |")
+    lines.append("")
+    if figure_path:
+        lines += [f"![{env_id}: KFDQN against a tuned DQN]({figure_path})", ""]
+    lines += [f"All tables and figures: [{report_path}]({report_path})", ""]
     return lines
 
 
@@ -330,6 +374,16 @@ def main(argv: list[str] | None = None) -> int:
             lines += ablation_section(
                 env_id, json.loads(ablations.read_text()), results,
                 os.path.relpath(ablations.with_name("results.md"), args.out.parent),
+                notes.read_text(encoding="utf-8") if notes.exists() else None)
+        tuned = args.results / f"{env_id}-tuned-dqn"
+        if (tuned / "results.json").exists():
+            png = tuned / "moving_average.png"
+            notes = tuned / "FINDINGS.md"
+            lines += tuned_section(
+                env_id, json.loads((tuned / "results.json").read_text()),
+                os.path.relpath(tuned / "tuning.md", args.out.parent),
+                os.path.relpath(png, args.out.parent) if png.exists() else None,
+                os.path.relpath(tuned / "results.md", args.out.parent),
                 notes.read_text(encoding="utf-8") if notes.exists() else None)
     atomic_write_text(args.out, "\n".join(lines))
     print(args.out)

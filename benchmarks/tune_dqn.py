@@ -15,11 +15,11 @@ benchmark gives DQN a fair chance:
 
     PYTHONPATH=. .venv/bin/python benchmarks/tune_dqn.py                # both envs
     PYTHONPATH=. .venv/bin/python benchmarks/tune_dqn.py --env MountainCar-v0 \
-        --runs-root /tmp/tuned --classic-runs /tmp/bench/MountainCar-v0
+        --runs-root /tmp/tuned --classic-root /tmp/bench
 
 Rerunning resumes: finished runs are skipped. Results: benchmarks/results/<env>-tuned-dqn/
 (`tuning.md` for step 1; `results.md` and figures for step 2). Step 2's report needs the
-classic bench's run dirs (`--classic-runs`, default: the run dirs named in
+classic bench's run dirs (`--classic-root`, default: the run dirs named in
 benchmarks/results/<env>/results.json); without them it reports the tuned DQN alone.
 """
 
@@ -137,8 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs-root", type=Path, default=REPO / "runs" / "tuned-dqn",
                         help="where the training run dirs go")
     parser.add_argument("--results-root", type=Path, default=REPO / "benchmarks" / "results")
-    parser.add_argument("--classic-runs", type=Path, default=None,
-                        help="the classic bench's OUT dir for this env (with runs/)")
+    parser.add_argument("--classic-root", type=Path, default=None,
+                        help="the classic bench's OUT_ROOT (with <env>/runs and <env>/jobs); "
+                        "default: the run dirs named in benchmarks/results/<env>/results.json")
     parser.add_argument("--tune-only", action="store_true",
                         help="stop after step 1 (write tuning.md)")
     parser.add_argument("--quiet", action="store_true")
@@ -275,7 +276,7 @@ def _combined_report(env_id: str, best: Candidate, final, out_dir: Path, args) -
         "rules": None, "rules_sha256": None,
         "overrides": [f"dqn-tuned only ({best.name}): " + ", ".join(best.overrides)],
         "backend": "local", "workers": args.workers, "address": None,
-        "tuned_candidate": best.name,
+        "tuned_candidate": best.name, "tuned_overrides": list(best.overrides),
         "classic_runs": sorted({str(Path(r.job.run_dir).parent) for runs in classic.values()
                                 for r in runs}),
     }
@@ -300,10 +301,10 @@ def _record(run_dir: Path, spec) -> RunRecord:
 
 def _classic_records(env_id: str, args, spec) -> dict[str, list[RunRecord]]:
     """The classic bench's kfdqn, dqn and knowledge runs, read from their run dirs."""
-    if args.classic_runs is not None:
-        run_dirs = sorted((args.classic_runs / "runs").iterdir())
+    if args.classic_root is not None:
+        run_dirs = sorted((args.classic_root / env_id / "runs").iterdir())
     else:
-        results_path = args.results_root / env_id / "results.json"
+        results_path = REPO / "benchmarks" / "results" / env_id / "results.json"
         if not results_path.exists():
             return {}
         results = json.loads(results_path.read_text())
@@ -319,7 +320,7 @@ def _classic_records(env_id: str, args, spec) -> dict[str, list[RunRecord]]:
             groups.setdefault(record.job.label, []).append(record)
     if missing:
         sys.stderr.write(f"{missing} classic run dirs not found; the report leaves them out "
-                         "(pass --classic-runs OUT)\n")
+                         "(pass --classic-root)\n")
     for runs in groups.values():
         runs.sort(key=lambda r: r.job.seed)
     return groups

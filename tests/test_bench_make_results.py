@@ -53,3 +53,31 @@ def test_cartpole_rows_verdicts_and_missing_envs(tmp_path):
     assert "share of training episodes ≥ 100" not in text
     assert "## MountainCar-v0\n\nNot run yet: `benchmarks/classic_control.sh MountainCar-v0`." \
         in text
+
+
+def test_tuned_dqn_section_puts_kfdqn_first_and_names_the_chosen_settings(tmp_path):
+    results = {
+        "settings": {"command": "benchmarks/tune_dqn.py --env CartPole-v0", "seeds": 2,
+                     "episodes": None, "test_episodes": 100, "overrides": [],
+                     "tuned_candidate": "decay10",
+                     "tuned_overrides": ["exploration_initial_eps=1.0"]},
+        "algorithms": {"dqn": {}, "dqn-tuned": {}, "kfdqn": {}},
+        "runs": [
+            run("dqn-tuned", 0, share_at_max_return=0.8),
+            run("dqn-tuned", 1, share_at_max_return=0.6),
+            run("kfdqn", 0, share_at_max_return=0.9),
+            run("dqn", 0, share_at_max_return=0.5),
+        ],
+    }
+    (tmp_path / "CartPole-v0-tuned-dqn").mkdir()
+    (tmp_path / "CartPole-v0-tuned-dqn" / "results.json").write_text(json.dumps(results))
+    out = tmp_path / "RESULTS.md"
+    assert load_script().main(["--results", str(tmp_path), "--out", str(out)]) == 0
+    text = out.read_text()
+    section = text[text.index("### CartPole-v0: KFDQN against a tuned DQN"):]
+    assert "Chosen: `decay10`, that is `exploration_initial_eps=1.0`" in section
+    rows = [line for line in section.splitlines() if line.startswith("| ")][1:]
+    assert rows[0].startswith("| KFDQN (paper's settings) | 90% [90%–90%] (1/1) |")
+    assert rows[1].startswith("| DQN (paper's settings) | 50%")
+    # the tuned DQN's own two seeds, not the paper-settings DQN's run
+    assert rows[2].startswith("| DQN, tuned | 70% [65%–75%] (2/2) |")

@@ -294,3 +294,29 @@ def test_a_ray_address_nothing_listens_at_fails_fast_with_a_hint():
         check_reachable(f"127.0.0.1:{server.getsockname()[1]}", timeout=2.0)
         check_reachable(f"ray://127.0.0.1:{server.getsockname()[1]}", timeout=2.0)
     check_reachable("auto")  # left to Ray
+
+
+def test_results_label_runs_by_their_group(tmp_path):
+    # A report may group runs under its own names (benchmarks/tune_dqn.py reports a
+    # tuned DQN as "dqn-tuned" beside the paper-settings DQN); the per-run entries that
+    # RESULTS.md reads must carry that name, not the job's algorithm.
+    from kfdqn.bench.collect import RunRecord, aggregate_groups
+    from kfdqn.bench.report import write_results
+    from kfdqn.metrics.presets import spec_for
+
+    jobs = plan_jobs(env_id="CartPole-v0", algos=["dqn"], seeds=1, out_dir=tmp_path,
+                     episodes=5, test_episodes=3, rules_path=None)
+    groups = {"dqn": [RunRecord(jobs[0], "done", figures={"total_return": 1.0})],
+              "dqn-tuned": [RunRecord(jobs[0], "done", figures={"total_return": 2.0})]}
+    results = write_results(tmp_path, settings={"command": "x", "env_id": "CartPole-v0",
+                                                "seeds": 1, "episodes": 5,
+                                                "test_episodes": 3, "test_seed_offset": 0,
+                                                "rules": None, "overrides": [],
+                                                "backend": "local", "workers": 1},
+                            spec=spec_for("CartPole-v0"), groups=groups,
+                            aggregated=aggregate_groups(groups), plot_paths=[],
+                            wall_time=0.0)
+    assert [(r["label"], r["figures"]["total_return"]) for r in results["runs"]] == [
+        ("dqn", 1.0), ("dqn-tuned", 2.0)]
+    assert json.loads((tmp_path / "results.json").read_text())["runs"][1]["label"] == \
+        "dqn-tuned"

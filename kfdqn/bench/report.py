@@ -231,7 +231,7 @@ def write_results(out_dir: Path, *, settings: dict[str, Any], spec: MetricSpec,
         "machine": machine(),
         "bench_wall_time": wall_time,
         "algorithms": aggregated,
-        "runs": [_run_entry(r) for runs in groups.values() for r in runs],
+        "runs": [_run_entry(r, label) for label, runs in groups.items() for r in runs],
         "plots": [p.name for p in plot_paths],
     }
     atomic_write_json(out_dir / "results.json", _json_safe(results))
@@ -239,8 +239,10 @@ def write_results(out_dir: Path, *, settings: dict[str, Any], spec: MetricSpec,
     return results
 
 
-def _run_entry(record: RunRecord) -> dict[str, Any]:
-    return {"name": record.job.name, "label": record.job.label, "seed": record.job.seed,
+def _run_entry(record: RunRecord, label: str) -> dict[str, Any]:
+    # The group's label, not job.label: a report may group runs under its own names
+    # (benchmarks/tune_dqn.py puts a tuned DQN's runs under "dqn-tuned").
+    return {"name": record.job.name, "label": label, "seed": record.job.seed,
             "test_seed": record.job.test_seed, "run_dir": record.job.run_dir,
             "status": record.status, "error": record.error, "figures": record.figures,
             "success_per_block": record.success_per_block}
