@@ -12,7 +12,7 @@ import torch
 from torch.nn import functional as F
 
 from kfdqn.agents import build_agent
-from kfdqn.agents.kfdqn import hyas_action, hyl_target
+from kfdqn.agents.kfdqn import hybrid_action, hyl_target
 from kfdqn.dsl import load_file
 from kfdqn.fuzzy import compile_knowledge
 from kfdqn.training.config import default_config
@@ -85,13 +85,25 @@ def test_guided_stage_loss_is_cross_entropy_on_the_knowledge_action():
     assert float(agent.q_loss(batch).detach()) == pytest.approx(float(expected), rel=1e-5)
 
 
-def test_hyas_function_follows_algorithm_1():
-    kp, qp = np.array([0.7, 0.3]), np.array([0.1, 0.9])
-    assert hyas_action(0.005, 0.01, False, 0, kp, qp, 0.1, 0.08) == 0  # p < e: a_f
-    assert hyas_action(0.5, 0.01, True, 1, kp, qp, 0.1, 0.08) == 1  # stage 1: a_f
-    # stage 2: argmax(0.1·[0.7, 0.3] + 0.08·[0.1, 0.9]) = argmax([0.078, 0.102]) = 1
-    assert hyas_action(0.5, 0.01, False, 0, kp, qp, 0.1, 0.08) == 1
-    assert hyas_action(0.5, 0.01, False, 0, kp, qp, 0.4, 0.08) == 0
+def test_hybrid_action_is_eq_16():
+    # kf = [1, 0] → softmax [0.731, 0.269]; Q = [0, 2] → softmax [0.119, 0.881]
+    # h1 = 0.1, h2 = 0.08: [0.0826, 0.0974] → 1;  h1 = 0.4: [0.302, 0.178] → 0
+    assert hybrid_action([1.0, 0.0], [0.0, 2.0], 1.0, 0.1, 0.08) == 1
+    assert hybrid_action([1.0, 0.0], [0.0, 2.0], 1.0, 0.4, 0.08) == 0
+    # score_scale 3 sharpens the knowledge: softmax([3, 0]) = [0.953, 0.047] → 0
+    assert hybrid_action([1.0, 0.0], [0.0, 2.0], 3.0, 0.1, 0.08) == 0
+    # ties go to the lowest index, with two actions and with more
+    assert hybrid_action([0.0, 0.0], [1.0, 1.0], 1.0, 0.1, 0.08) == 0
+    assert hybrid_action([0.0, 1.0, 1.0], [0.0, 0.0, 0.0], 1.0, 0.1, 0.08) == 1
+    # and it agrees with the formula in numpy on random values (2 and 3 actions)
+    rng = np.random.default_rng(7)
+    for n_actions in (2, 3):
+        for _ in range(200):
+            scores, q = rng.normal(size=n_actions), rng.normal(scale=3, size=n_actions)
+            k_p = np.exp(2 * scores) / np.exp(2 * scores).sum()
+            q_p = np.exp(q) / np.exp(q).sum()
+            assert hybrid_action(scores.tolist(), q.tolist(), 2.0, 0.4, 0.6) == \
+                int(np.argmax(0.4 * k_p + 0.6 * q_p))
 
 
 def test_hyas_in_the_agent_both_stages():
@@ -135,7 +147,7 @@ def test_cached_zeta_gives_the_learner_modules_own_logits_and_gradient():
     (fast_grad,) = torch.autograd.grad(fast, agent.learner.theta)
     full = F.cross_entropy(agent.score_scale * agent.learner(batch["obs"]), batch["action"])
     (full_grad,) = torch.autograd.grad(full, agent.learner.theta)
-    assert float(fast) == pytest.approx(float(full), rel=1e-5)
+    assert float(fast.detach()) == pytest.approx(float(full.detach()), rel=1e-5)
     assert torch.allclose(fast_grad, full_grad, atol=1e-6)
 
 

@@ -67,17 +67,6 @@ def hyl_target(reward_B: torch.Tensor, discount_B: torch.Tensor, target_next_BA:
     return torch.addcmul(reward_B, discount_B, torch.lerp(guided_B, greedy_B, m))
 
 
-def hyas_action(p: float, e: float, guided: bool, af: int,
-                knowledge_probs_A: np.ndarray | None, q_probs_A: np.ndarray | None,
-                h1: float, h2: float) -> int:
-    """Algorithm 1: a_f when p < e or in stage 1, else the hybrid action
-    argmax(h1·softmax(kf_θ(s)) + h2·softmax(Q_ω(s))) (eq. 16; ties → lowest index)."""
-    if p < e or guided:
-        return af
-    assert knowledge_probs_A is not None and q_probs_A is not None
-    return int(np.argmax(h1 * knowledge_probs_A + h2 * q_probs_A))
-
-
 def hybrid_action(scores_A: Sequence[float], q_A: Sequence[float], score_scale: float,
                   h1: float, h2: float) -> int:
     """Eq. 16 for one state: argmax(h1·softmax(score_scale·kf) + h2·softmax(Q)), ties to
