@@ -41,7 +41,8 @@ def register(app: typer.Typer) -> None:
         algos: Annotated[str, typer.Option(
             "--algos", help="Comma-separated: kfdqn, dqn, double-dqn, dueling-dqn, "
             "reinforce, actor-critic, knowledge.")] = "kfdqn,dqn,double-dqn,dueling-dqn,knowledge",
-        seeds: Annotated[int, typer.Option("--seeds", help="Seeds per algorithm (0…N-1).")] = 10,
+        seeds: Annotated[int, typer.Option(
+            "--seeds", help="Seeds per algorithm (0…N-1, or from --first-seed).")] = 10,
         first_seed: Annotated[int, typer.Option(
             "--first-seed", help="Start the seeds here (S…S+N-1), e.g. to tune on seeds "
             "that the reported bench does not use.")] = 0,
