@@ -13,7 +13,8 @@ from kfdqn.dsl import dumps, parse
 from kfdqn.dsl.parser import parse_syntax
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = sorted((ROOT / "rules").glob("*.kfr"))
+# The shipped rules and the example rule files.
+SHIPPED = sorted([*(ROOT / "rules").glob("*.kfr"), *(ROOT / "examples").glob("*.kfr")])
 
 KEYWORDS = {
     "knowledge", "for", "option", "input", "in", "obs", "min", "max", "mean", "abs",

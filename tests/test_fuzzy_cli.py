@@ -18,7 +18,8 @@ from kfdqn.fuzzy.plot import membership_png_size, surface_png_size
 from kfdqn.fuzzy.reference import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
-RULES = sorted((ROOT / "rules").glob("*.kfr"))
+# The shipped rules and the example rule files.
+RULES = sorted([*(ROOT / "rules").glob("*.kfr"), *(ROOT / "examples").glob("*.kfr")])
 CARTPOLE = ROOT / "rules" / "cartpole.kfr"
 MOUNTAINCAR = ROOT / "rules" / "mountaincar.kfr"
 
@@ -222,7 +223,7 @@ def test_plot_png_is_a_real_image_of_the_expected_size(tmp_path: Path, capsys) -
     with Image.open(out) as image:
         image.load()
         assert image.size == membership_png_size(4)
-        assert len(set(image.convert("RGB").getdata())) > 10  # not a blank canvas
+        assert len(image.convert("RGB").getcolors(maxcolors=1 << 24)) > 10  # not a blank canvas
     single = tmp_path / "one.png"
     assert main(["plot", str(CARTPOLE), "--input", "pole_angle", "--out", str(single)]) == 0
     assert _png_size(single) == membership_png_size(1)
