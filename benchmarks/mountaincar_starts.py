@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         for policy in POLICIES:
             returns = [policy_return(lambda obs, p=policy, a=agent: a.greedy_action(obs, p), s)
                        for s in starts]
-            rows[f"{run_dir.name} {policy}"] = np.array(returns, dtype=float)
+            rows[f"{_run_label(run_dir)} {policy}"] = np.array(returns, dtype=float)
     text = render(rows, x0, args)
     if args.out is not None:
         atomic_write_text(args.out, text)
@@ -142,6 +142,14 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(text)
     return 0
+
+
+def _run_label(run_dir: Path) -> str:
+    """`bench/kfdqn-seed0` for a bench's run (OUT/runs/<run>), else the dir's name."""
+    run_dir = run_dir.resolve()
+    if run_dir.parent.name == "runs":
+        return f"{run_dir.parent.parent.name}/{run_dir.name}"
+    return run_dir.name
 
 
 def render(rows: dict[str, np.ndarray], x0: np.ndarray, args) -> str:
