@@ -165,6 +165,7 @@ def tune_and_report(env_id: str, args: argparse.Namespace) -> None:
                          episodes=args.episodes, quiet=args.quiet,
                          out=args.runs_root / env_id / "tuning" / candidate.name)
         scored.append((candidate, _per_seed(outcome.results, "total_return"), outcome.results))
+    # max() keeps the first of equal scores: a tie goes to the paper's settings.
     best = max(scored, key=lambda item: _median(item[1]))[0]
     _write_atomic(out_dir / "tuning.md", _tuning_markdown(env_id, scored, best, args))
     print(out_dir / "tuning.md")
@@ -231,7 +232,7 @@ def _tuning_markdown(env_id: str, scored, best: Candidate, args) -> str:
         settings = ", ".join(f"`{item}`" for item in candidate.overrides) or "none"
         per_seed = ", ".join(f"{value:,.0f}" for value in totals)
         lines.append(
-            f"| {candidate.name}{mark} | {settings} ({candidate.why}) | {per_seed} | "
+            f"| {candidate.name}{mark} | {settings}: {candidate.why} | {per_seed} | "
             f"{_median(totals):,.0f} | {_fmt(figures.get('test_mean_return'), '.1f')} | "
             f"{_fmt(figures.get('test_success_rate'), '.0%')} |")
     lines += ["", f"Versions: {_versions(scored[0][2])}.", ""]
