@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -345,6 +346,25 @@ def tuned_section(env_id: str, results: dict, tuning_path: str, figure_path: str
     return lines
 
 
+# A markdown link or image target: ](target) or ](target "title").
+LINK = re.compile(r"\]\(([^)\s]+)")
+
+
+def read_findings(path: Path, out_dir: Path) -> str | None:
+    """A FINDINGS.md, its relative links rewritten to work from `out_dir` (they are
+    written relative to the FINDINGS file, which RESULTS.md embeds elsewhere)."""
+    if not path.exists():
+        return None
+
+    def rebase(match: re.Match) -> str:
+        target = match.group(1)
+        if "://" in target or target.startswith(("#", "/", "mailto:")):
+            return match.group(0)
+        return "](" + os.path.relpath(path.parent / target, out_dir)
+
+    return LINK.sub(rebase, path.read_text(encoding="utf-8"))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", type=Path, default=ROOT / "results")
@@ -365,26 +385,23 @@ def main(argv: list[str] | None = None) -> int:
         png = args.results / env_id / "moving_average.png"
         relative = os.path.relpath(png, args.out.parent) if png.exists() else None
         report = os.path.relpath(args.results / env_id / "results.md", args.out.parent)
-        notes = args.results / env_id / "FINDINGS.md"
-        findings = notes.read_text(encoding="utf-8") if notes.exists() else None
+        findings = read_findings(args.results / env_id / "FINDINGS.md", args.out.parent)
         lines += env_section(env_id, results, relative, report, findings)
         ablations = args.results / f"{env_id}-ablations" / "results.json"
         if ablations.exists():
-            notes = ablations.with_name("FINDINGS.md")
             lines += ablation_section(
                 env_id, json.loads(ablations.read_text()), results,
                 os.path.relpath(ablations.with_name("results.md"), args.out.parent),
-                notes.read_text(encoding="utf-8") if notes.exists() else None)
+                read_findings(ablations.with_name("FINDINGS.md"), args.out.parent))
         tuned = args.results / f"{env_id}-tuned-dqn"
         if (tuned / "results.json").exists():
             png = tuned / "moving_average.png"
-            notes = tuned / "FINDINGS.md"
             lines += tuned_section(
                 env_id, json.loads((tuned / "results.json").read_text()),
                 os.path.relpath(tuned / "tuning.md", args.out.parent),
                 os.path.relpath(png, args.out.parent) if png.exists() else None,
                 os.path.relpath(tuned / "results.md", args.out.parent),
-                notes.read_text(encoding="utf-8") if notes.exists() else None)
+                read_findings(tuned / "FINDINGS.md", args.out.parent))
     atomic_write_text(args.out, "\n".join(lines))
     print(args.out)
     return 0

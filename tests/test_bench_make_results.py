@@ -81,3 +81,15 @@ def test_tuned_dqn_section_puts_kfdqn_first_and_names_the_chosen_settings(tmp_pa
     assert rows[1].startswith("| DQN (paper's settings) | 50%")
     # the tuned DQN's own two seeds, not the paper-settings DQN's run
     assert rows[2].startswith("| DQN, tuned | 70% [65%–75%] (2/2) |")
+
+
+def test_findings_links_still_lead_to_their_files_from_results_md(tmp_path):
+    notes = tmp_path / "results" / "MountainCar-v0" / "FINDINGS.md"
+    notes.parent.mkdir(parents=True)
+    notes.write_text("See [the starts](starts.md), [the rules](../../examples/a.kfr), "
+                     "[the zoo](https://example.org/x.md) and [below](#test).\n")
+    text = load_script().read_findings(notes, tmp_path)
+    assert "[the starts](results/MountainCar-v0/starts.md)" in text
+    assert "[the rules](examples/a.kfr)" in text
+    assert "[the zoo](https://example.org/x.md)" in text
+    assert "[below](#test)" in text
