@@ -163,12 +163,15 @@ def verdict(ours: float, paper: float, figure: PaperFigure) -> str:
     return "better" if better else "**worse**"
 
 
+def section_head(title: str, findings: str | None) -> list[str]:
+    """A section's title, then what its numbers mean when someone wrote it down (the
+    bench dir's FINDINGS.md)."""
+    return [title, ""] + ([findings.strip(), ""] if findings else [])
+
+
 def env_section(env_id: str, results: dict | None, figure_path: str | None,
                 report_path: str, findings: str | None = None) -> list[str]:
-    lines = [f"## {env_id}", ""]
-    if findings:
-        # What the numbers mean, written by whoever ran the bench (results/<env>/FINDINGS.md).
-        lines += [findings.strip(), ""]
+    lines = section_head(f"## {env_id}", findings)
     if results is None:
         lines += [f"Not run yet: `{COMMANDS[env_id]}`.", ""]
         return lines
@@ -268,9 +271,7 @@ def ablation_section(env_id: str, results: dict, baselines: dict | None,
     if not columns:
         return []
     s = results["settings"]
-    lines = [f"### {env_id}: ablations", ""]
-    if findings:
-        lines += [findings.strip(), ""]
+    lines = section_head(f"### {env_id}: ablations", findings)
     lines += [
         f"Command as run: `{s['command']}` ({s['seeds']} seeds; `benchmarks/ablations.sh "
         f"{env_id}` reproduces it). The paper shows these as curves only; its words are "
@@ -323,9 +324,7 @@ def tuned_section(env_id: str, results: dict, tuning_path: str, figure_path: str
     if not columns:
         return []
     s = results["settings"]
-    lines = [f"### {env_id}: KFDQN against a tuned DQN", ""]
-    if findings:
-        lines += [findings.strip(), ""]
+    lines = section_head(f"### {env_id}: KFDQN against a tuned DQN", findings)
     lines += [
         f"Command: `{s['command']}`. DQN's settings were chosen on seeds the table does "
         f"not use ([the tuning]({tuning_path})). Chosen: `{s['tuned_candidate']}`, that "
