@@ -30,11 +30,11 @@ import json
 import shutil
 import statistics
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from kfdqn.atomic import atomic_write_text
 from kfdqn.bench.collect import (
     RunRecord,
     add_paired_test_figures,
@@ -167,7 +167,7 @@ def tune_and_report(env_id: str, args: argparse.Namespace) -> None:
         scored.append((candidate, _per_seed(outcome.results, "total_return"), outcome.results))
     # max() keeps the first of equal scores: a tie goes to the paper's settings.
     best = max(scored, key=lambda item: _median(item[1]))[0]
-    _write_atomic(out_dir / "tuning.md", _tuning_markdown(env_id, scored, best, args))
+    atomic_write_text(out_dir / "tuning.md", _tuning_markdown(env_id, scored, best, args))
     print(out_dir / "tuning.md")
     if args.tune_only:
         return
@@ -303,7 +303,11 @@ def _record(run_dir: Path, spec) -> RunRecord:
 def _classic_records(env_id: str, args, spec) -> dict[str, list[RunRecord]]:
     """The classic bench's kfdqn, dqn and knowledge runs, read from their run dirs."""
     if args.classic_root is not None:
-        run_dirs = sorted((args.classic_root / env_id / "runs").iterdir())
+        runs_dir = args.classic_root / env_id / "runs"
+        if not runs_dir.is_dir():
+            raise KfdqnError(f"no classic bench runs in {runs_dir}",
+                             hint="--classic-root takes the classic bench's OUT_ROOT")
+        run_dirs = sorted(runs_dir.iterdir())
     else:
         results_path = REPO / "benchmarks" / "results" / env_id / "results.json"
         if not results_path.exists():
@@ -325,12 +329,6 @@ def _classic_records(env_id: str, args, spec) -> dict[str, list[RunRecord]]:
     for runs in groups.values():
         runs.sort(key=lambda r: r.job.seed)
     return groups
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    scratch = path.with_name(f".{path.name}.{time.time_ns()}.tmp")
-    scratch.write_text(text, encoding="utf-8")
-    scratch.replace(path)
 
 
 if __name__ == "__main__":
