@@ -6,7 +6,7 @@
 #
 #   benchmarks/robot.sh                  # both envs
 #   SEEDS=5 benchmarks/robot.sh robot-goal
-#   SEEDS=5 EPISODES=200 benchmarks/robot.sh robot-goal   # what benchmarks/RESULTS.md ran for it
+#   SEEDS=5 EPISODES=200 OUT_ROOT=/tmp/r benchmarks/robot.sh robot-goal   # results/robot-goal-200
 set -euo pipefail
 cd "$(dirname "$0")/.."
 

@@ -256,7 +256,7 @@ def default_config(env_id: str, algo: str = "kfdqn") -> TrainConfig:
         config.knowledge_learning_rate = 1e-4
         # The paper's unanchored eq. 13 drifted robot-goal's rules towards "forward"
         # (agent test success 48/16/10 % over 3 seeds); anchored, 100 % on each
-        # (benchmarks/results/robot-goal/FINDINGS.md).
+        # (benchmarks/results/robot-goal-200/FINDINGS.md).
         config.knowledge_anchor = 1.0
         config.gamma = 0.99
         config.learning_starts = 1500
