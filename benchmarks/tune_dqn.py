@@ -44,7 +44,7 @@ from kfdqn.bench.collect import (
 from kfdqn.bench.plan import TEST_SEED_OFFSET, RunJob
 from kfdqn.bench.report import write_plots, write_results
 from kfdqn.bench.runner import BenchOptions, run_bench
-from kfdqn.bench.worker import read_json
+from kfdqn.bench.worker import job_file_of, read_json
 from kfdqn.errors import KfdqnError
 from kfdqn.metrics.presets import spec_for
 
@@ -289,13 +289,8 @@ def _combined_report(env_id: str, best: Candidate, final, out_dir: Path, args) -
     scratch.rmdir()
 
 
-def _job_path(run_dir: Path) -> Path:
-    """Where a bench keeps a run's job identity (kfdqn.bench.worker.job_file)."""
-    return run_dir.parent.parent / "jobs" / f"{run_dir.name}.json"
-
-
 def _record(run_dir: Path, spec) -> RunRecord:
-    job_data = read_json(_job_path(run_dir))
+    job_data = read_json(job_file_of(run_dir))
     job_data["overrides"] = tuple(job_data.get("overrides", ()))
     return collect_run(RunJob(**job_data, run_dir=str(run_dir)), spec)
 
@@ -317,7 +312,7 @@ def _classic_records(env_id: str, args, spec) -> dict[str, list[RunRecord]]:
     groups: dict[str, list[RunRecord]] = {}
     missing = 0
     for run_dir in run_dirs:
-        if not _job_path(run_dir).exists():
+        if not job_file_of(run_dir).exists():
             missing += 1
             continue
         record = _record(run_dir, spec)

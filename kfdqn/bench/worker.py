@@ -49,7 +49,11 @@ def run_state(job: RunJob) -> str:
 
 
 def job_file(job: RunJob) -> Path:
-    run_dir = Path(job.run_dir)
+    return job_file_of(Path(job.run_dir))
+
+
+def job_file_of(run_dir: Path) -> Path:
+    """Where the bench keeps the identity of the run in `run_dir` (OUT/runs/<run>)."""
     return run_dir.parent.parent / "jobs" / f"{run_dir.name}.json"
 
 
