@@ -207,7 +207,7 @@ def test_plot_in_the_terminal_draws_every_input(capsys) -> None:
     assert main(["plot", str(MOUNTAINCAR)]) == 0
     out = capsys.readouterr().out
     assert "position  [-1.2, 0.6]" in out and "velocity  [-0.07, 0.07]" in out
-    assert "stop = gaussian(0, 0.015)" in out
+    assert "stop = gaussian(0, 0.004)" in out
     assert main(["plot", str(MOUNTAINCAR), "--input", "velocity"]) == 0
     out = capsys.readouterr().out
     assert "velocity" in out and "position  [" not in out

@@ -26,6 +26,8 @@ def test_paper_defaults_per_env():
         50, 0.01, 500)
     car = default_config("MountainCar-v0", "kfdqn")
     assert (car.h1, car.h2, car.m_start, car.m_end) == (0.4, 0.6, 0.8, 0.8)
+    # The knowledge update's own step size on MountainCar (ours; the paper gives none).
+    assert (car.learning_rate, car.knowledge_learning_rate) == (2e-3, 5e-5)
     robot = default_config("robot-obstacle", "kfdqn")
     assert (robot.learning_rate, robot.gamma, robot.learning_starts, robot.batch_size) == (
         1e-4, 0.99, 1500, 256)

@@ -246,6 +246,12 @@ def default_config(env_id: str, algo: str = "kfdqn") -> TrainConfig:
         # Paper 5.3.3: more trust in the knowledge.
         config.h1, config.h2 = 0.4, 0.6
         config.m_start = config.m_end = 0.8
+        # The paper gives no step size for the knowledge update. Adam moves each
+        # consequent by up to about lr per update whatever the gradient's size, so over
+        # ~60k updates 2e-3 lets the rules drift by ~100 and flip; 5e-5 keeps the drift
+        # within a few units of the rules' scores (chosen on validation seeds 100-103,
+        # benchmarks/results/MountainCar-v0/FINDINGS.md).
+        config.knowledge_learning_rate = 5e-5
     elif family in ("robot-goal", "robot-obstacle"):
         # Paper Table 8 where it gives a value; the network (Fig. 25 is not in the
         # text), h1/h2, m and ep_t are our choice: MountainCar's knowledge-trusting
