@@ -134,6 +134,31 @@ def test_unknown_algorithm_names_close_ones():
     assert "dueling-dqn" in caught.value.hint
 
 
+def test_one_ablation_is_named_by_its_label_in_algos(tmp_path, rules):
+    # A sweep may want KFDQN without its knowledge update only, not all four ablations.
+    names = parse_algos("kfdqn-no-update,kfdqn")
+    jobs = plan_jobs(env_id="CartPole-v0", algos=names, seeds=1, out_dir=tmp_path,
+                     episodes=5, test_episodes=3, rules_path=rules)
+    assert [(job.algo, job.ablation, job.name) for job in jobs] == [
+        ("kfdqn", "no-update", "kfdqn-no-update-seed0"), ("kfdqn", None, "kfdqn-seed0")]
+    assert all(job.rules_sha256 for job in jobs)
+    # with --ablations too, no run is planned twice
+    both = plan_jobs(env_id="CartPole-v0", algos=names, seeds=1, out_dir=tmp_path,
+                     episodes=5, test_episodes=3, rules_path=rules, ablations=True)
+    assert len({job.name for job in both}) == len(both) == 5
+
+
+@pytest.mark.parametrize("item, flag", [("ablations=no-update", "--algos kfdqn-no-update"),
+                                        ("seed=3", "--first-seed"),
+                                        ("episodes=20", "--episodes")])
+def test_set_of_a_key_the_bench_sets_per_run_is_refused(tmp_path, rules, item, flag):
+    # The bench would replace such a value for every run; it must not do so silently.
+    with pytest.raises(UsageError, match="the bench sets") as caught:
+        plan_jobs(env_id="CartPole-v0", algos=["kfdqn"], seeds=1, out_dir=tmp_path,
+                  episodes=5, test_episodes=3, rules_path=rules, overrides=[item])
+    assert flag in caught.value.hint
+
+
 def test_kfdqn_without_rules_is_a_usage_error(tmp_path):
     with pytest.raises(UsageError, match="need rules"):
         run_bench(options(tmp_path / "out", rules_path=None), job_fn=FAKE_JOB, progress=False)

@@ -21,6 +21,14 @@ NEEDS_RULES = ("kfdqn", KNOWLEDGE)
 
 # The design's four KFDQN ablations; each is a KFDQN run with one part switched off.
 ABLATIONS = ("no-hyas", "no-hyl", "no-update", "no-pretrain")
+# One ablation alone is named in --algos as its run label, e.g. `kfdqn-no-update`.
+ABLATION_NAMES = tuple(f"kfdqn-{ablation}" for ablation in ABLATIONS)
+
+# Config keys that the bench sets per run itself: a --set of one would be overwritten.
+BENCH_OWNED_KEYS = {
+    "env_id": "--env", "algo": "--algos", "seed": "--seeds / --first-seed",
+    "episodes": "--episodes", "ablations": "--algos kfdqn-no-update (etc.) or --ablations",
+}
 
 # Test episodes use env seeds the training never saw: training seeds are small (0..N-1,
 # or first_seed.. for a bench that must not share seeds with another, such as a tuning
@@ -68,17 +76,35 @@ class RunJob:
 
 
 def parse_algos(text: str) -> list[str]:
-    """`kfdqn,dqn` → ["kfdqn", "dqn"]; an unknown name is a usage error with close names."""
+    """`kfdqn,dqn` → ["kfdqn", "dqn"]; an unknown name is a usage error with close names.
+    A KFDQN ablation may be named by its label (`kfdqn-no-update`)."""
     names = [part.strip() for part in text.split(",") if part.strip()]
+    valid = (*ALGOS, *ABLATION_NAMES)
     if not names:
         raise UsageError("--algos names no algorithm", hint=f"choose from {', '.join(ALGOS)}")
     for name in names:
-        if name not in ALGOS:
-            close = difflib.get_close_matches(name, ALGOS, n=3)
+        if name not in valid:
+            close = difflib.get_close_matches(name, valid, n=3)
             hint = f"did you mean {', '.join(close)}?" if close else ""
             raise UsageError(f"unknown algorithm {name!r} in --algos",
-                             hint=f"{hint} choose from {', '.join(ALGOS)}".strip())
+                             hint=f"{hint} choose from {', '.join(valid)}".strip())
     return list(dict.fromkeys(names))
+
+
+def variant_of(name: str) -> tuple[str, str | None]:
+    """An --algos name as (algorithm, ablation): `kfdqn-no-hyl` → ("kfdqn", "no-hyl")."""
+    if name in ABLATION_NAMES:
+        return "kfdqn", name.removeprefix("kfdqn-")
+    return name, None
+
+
+def check_overrides(overrides: Sequence[str]) -> None:
+    """Refuse a --set of a key the bench sets per run (it would be silently replaced)."""
+    for item in overrides:
+        key = item.split("=", 1)[0].strip()
+        if key in BENCH_OWNED_KEYS:
+            raise UsageError(f"--set {item}: the bench sets {key} for each run itself",
+                             hint=f"use {BENCH_OWNED_KEYS[key]}")
 
 
 def plan_jobs(*, env_id: str, algos: Sequence[str], seeds: int, out_dir: Path,
@@ -96,9 +122,10 @@ def plan_jobs(*, env_id: str, algos: Sequence[str], seeds: int, out_dir: Path,
                          hint="test seeds start at 10,000 + seed; training seeds stay below")
     if episodes is not None and episodes < 1:
         raise UsageError("--episodes must be at least 1")
-    variants: list[tuple[str, str | None]] = [(algo, None) for algo in algos]
+    check_overrides(overrides)
+    variants = list(dict.fromkeys(variant_of(name) for name in algos))
     if ablations:
-        variants += [("kfdqn", ablation) for ablation in ABLATIONS]
+        variants += [("kfdqn", a) for a in ABLATIONS if ("kfdqn", a) not in variants]
     if rules_path is None and any(algo in NEEDS_RULES for algo, _ in variants):
         raise UsageError("kfdqn and knowledge need rules: give --rules PATH",
                          hint="or leave kfdqn, knowledge and --ablations out of the bench")

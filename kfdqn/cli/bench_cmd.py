@@ -40,7 +40,8 @@ def register(app: typer.Typer) -> None:
             "rules of the env).")] = None,
         algos: Annotated[str, typer.Option(
             "--algos", help="Comma-separated: kfdqn, dqn, double-dqn, dueling-dqn, "
-            "reinforce, actor-critic, knowledge.")] = "kfdqn,dqn,double-dqn,dueling-dqn,knowledge",
+            "reinforce, actor-critic, knowledge; or one KFDQN ablation, e.g. "
+            "kfdqn-no-update.")] = "kfdqn,dqn,double-dqn,dueling-dqn,knowledge",
         seeds: Annotated[int, typer.Option(
             "--seeds", help="Seeds per algorithm (0…N-1, or from --first-seed).")] = 10,
         first_seed: Annotated[int, typer.Option(
@@ -65,14 +66,15 @@ def register(app: typer.Typer) -> None:
         quiet: Annotated[bool, typer.Option("--quiet", help="No progress display.")] = False,
     ) -> None:
         """Benchmark algorithms over seeds; rerun the same command to resume."""
-        from kfdqn.bench.plan import NEEDS_RULES, parse_algos
+        from kfdqn.bench.plan import NEEDS_RULES, parse_algos, variant_of
         from kfdqn.bench.runner import BenchOptions, run_bench
 
         names = parse_algos(algos)
         if out is None:
             safe_env = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in env)
             out = Path("runs") / f"bench-{safe_env}"
-        if rules is None and (ablations or any(n in NEEDS_RULES for n in names)):
+        if rules is None and (ablations or any(variant_of(n)[0] in NEEDS_RULES
+                                               for n in names)):
             rules = _default_rules(env)
             if rules is not None:
                 sys.stderr.write(f"using rules {rules}\n")
