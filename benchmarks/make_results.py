@@ -310,7 +310,7 @@ def figure_cells(source: dict, label: str, columns: list[tuple[str, str, str]]) 
 
 
 TUNED_LABELS = {
-    "kfdqn": "KFDQN (paper's settings)",
+    "kfdqn": "KFDQN (default settings)",
     "dqn": "DQN (paper's settings)",
     "dqn-tuned": "DQN, tuned",
     "knowledge": "rules alone",

@@ -77,7 +77,7 @@ def test_tuned_dqn_section_puts_kfdqn_first_and_names_the_chosen_settings(tmp_pa
     section = text[text.index("### CartPole-v0: KFDQN against a tuned DQN"):]
     assert "Chosen: `decay10`, that is `exploration_initial_eps=1.0`" in section
     rows = [line for line in section.splitlines() if line.startswith("| ")][1:]
-    assert rows[0].startswith("| KFDQN (paper's settings) | 90% [90%–90%] (1/1) |")
+    assert rows[0].startswith("| KFDQN (default settings) | 90% [90%–90%] (1/1) |")
     assert rows[1].startswith("| DQN (paper's settings) | 50%")
     # the tuned DQN's own two seeds, not the paper-settings DQN's run
     assert rows[2].startswith("| DQN, tuned | 70% [65%–75%] (2/2) |")

@@ -248,9 +248,10 @@ def default_config(env_id: str, algo: str = "kfdqn") -> TrainConfig:
         config.m_start = config.m_end = 0.8
         # The paper gives no step size for the knowledge update. Adam moves each
         # consequent by up to about lr per update whatever the gradient's size, so over
-        # ~60k updates 2e-3 lets the rules drift by ~100 and flip; 5e-5 keeps the drift
-        # within a few units of the rules' scores (chosen on validation seeds 100-103,
-        # benchmarks/results/MountainCar-v0/FINDINGS.md).
+        # a run's ~52k updates 2e-3 lets a consequent drift by up to ~100 (the rules'
+        # scores are 0 and 20) and the stop rules flip; 5e-5 bounds it by ~2.6. Chosen
+        # on validation seeds 100-103: benchmarks/mountaincar_knowledge.sh,
+        # benchmarks/results/MountainCar-v0/FINDINGS.md.
         config.knowledge_learning_rate = 5e-5
     elif family in ("robot-goal", "robot-obstacle"):
         # Paper Table 8 where it gives a value; the network (Fig. 25 is not in the
