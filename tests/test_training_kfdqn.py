@@ -106,7 +106,8 @@ def test_hybrid_action_is_eq_16():
 
 
 def test_hyas_in_the_agent_both_stages():
-    agent, knowledge = make_agent(guided_episodes=3)
+    # The paper's agent: the knowledge plays every stage-1 episode, the hybrid stage 2.
+    agent, knowledge = make_agent(guided_episodes=3, preset="paper")
     obs = random_obs(200, seed=2)
     with torch.no_grad():
         af = knowledge.greedy_action(torch.from_numpy(obs)).numpy()

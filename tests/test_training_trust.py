@@ -65,7 +65,23 @@ def test_returns_older_than_the_span_are_no_evidence_and_the_controller_is_tried
         trust.record("rules", episode, 100.0)
     assert trust.mean_return("q") is None and trust.mean_return("hybrid") is None
     assert trust.leader == "rules"  # q's old 500 no longer counts
-    assert trust.choose(np.random.default_rng(0)) == "hybrid"  # stale: tried again
+    assert trust.choose(np.random.default_rng(0)) == "q"  # stale: tried again, in order
+
+
+def test_a_tie_goes_to_q_the_controller_that_can_improve():
+    trust = ControllerTrust(window=5, explore=0.1, span=50)
+    for episode, name in enumerate(("rules", "hybrid", "q")):
+        trust.record(name, episode, -200.0)  # e.g. every controller at MountainCar's floor
+    assert trust.leader == "q"
+
+
+def test_the_choice_among_a_subset_never_picks_a_controller_outside_it():
+    trust = ControllerTrust(window=5, explore=0.5, span=50)
+    for episode, (name, value) in enumerate((("hybrid", 90.0), ("q", 1.0), ("rules", 5.0))):
+        trust.record(name, episode, value)
+    rng = np.random.default_rng(3)
+    draws = {trust.choose(rng, among=("q", "rules")) for _ in range(200)}
+    assert draws == {"q", "rules"}
 
 
 def test_trust_state_round_trips():
@@ -120,7 +136,8 @@ def play_episode(agent, episode: int, reward: float, steps: int = 40) -> dict:
 
 def test_when_q_does_better_than_the_rules_q_leads_is_deployed_and_the_rules_lose_their_say():
     agent = make_agent()
-    play_episode(agent, 0, reward=1.0)  # guided: the written rules act
+    play_episode(agent, 0, reward=1.0)  # guided (Q's first try: no evidence yet)
+    agent.trust.returns["q"].clear()
     agent.begin_episode(1)
     assert agent.m < 1.0  # Q has not played: HYL as the paper
     for name, value in (("hybrid", 20.0), ("q", 200.0), ("rules", 50.0)):
@@ -173,3 +190,33 @@ def test_checkpoint_keeps_the_evidence_so_eval_deploys_the_same_leader():
     paper = make_agent(preset="paper")
     with pytest.raises(KeyError):
         fresh.load_acting_state(paper.state_dict())
+
+
+# -- the guided stage under the evidence --------------------------------------------------
+def test_the_guided_stage_ends_early_once_q_does_as_well_as_the_rules():
+    agent = make_agent(guided_episodes=20)
+    agent.trust.record("rules", 0, -200.0)
+    agent.trust.record("q", 1, -200.0)  # wrong rules: nothing beats the floor
+    agent.begin_episode(2)
+    assert agent.stage == "hybrid" and agent.guided_end == 2
+    assert agent.m == 1.0  # a tie: the rules' action loses its say in HYL
+    resumed = make_agent(guided_episodes=20)
+    resumed.load_state_dict(agent.state_dict())
+    assert resumed.guided_end == 2
+
+
+def test_the_guided_stage_lasts_while_the_rules_do_better_and_q_gets_its_share():
+    agent = make_agent(guided_episodes=200, trust_explore=0.2)
+    agent.trust.record("rules", 0, 150.0)
+    agent.trust.record("q", 1, 10.0)
+    controllers = []
+    for episode in range(2, 40):
+        agent.begin_episode(episode)
+        assert agent.stage == "guided"
+        controllers.append(agent.controller)
+        agent.trust.record(agent.controller, episode, 150.0 if agent.controller == "rules"
+                           else 10.0)
+    assert set(controllers) == {"q", "rules"} and controllers.count("rules") > 20
+    paper = make_agent(guided_episodes=200, preset="paper")
+    paper.begin_episode(5)
+    assert paper.controller == "rules" and paper.guided_end == 200

@@ -34,9 +34,12 @@ from typing import Any
 
 import numpy as np
 
-CONTROLLERS: tuple[str, ...] = ("hybrid", "q", "rules")
-"""Every controller, in the order that breaks a tie of mean returns: the hybrid first
-(the paper's agent), then Q, then the rules alone."""
+CONTROLLERS: tuple[str, ...] = ("q", "hybrid", "rules")
+"""Every controller, in the order that breaks a tie of mean returns: Q first, then the
+hybrid, then the rules alone. A tie is no evidence for the rules, and the learner is
+the one that can improve: where every controller scores the env's floor (wrong rules on
+MountainCar or Acrobot: −200 or −500 whatever is tried), Q must get the episodes it
+needs to find the first success, as a DQN would."""
 
 
 class ControllerTrust:
@@ -76,15 +79,18 @@ class ControllerTrust:
             return self.controllers[0]
         return max(played, key=lambda name: means[name])
 
-    def choose(self, rng: np.random.Generator) -> str:
-        """The controller of the next episode: one without fresh returns, else the
-        leader, or another with probability `explore` each. Draws one number always."""
+    def choose(self, rng: np.random.Generator, among: tuple[str, ...] | None = None) -> str:
+        """The controller of the next episode, from `among` (default: every one): one
+        without fresh returns, else the leader among them, or another with probability
+        `explore` each. Draws one number always."""
         draw = float(rng.random())
-        for name in self.controllers:
+        candidates = self.controllers if among is None else tuple(
+            name for name in self.controllers if name in among)
+        for name in candidates:
             if self.mean_return(name) is None:
                 return name
-        leader = self.leader
-        others = [name for name in self.controllers if name != leader]
+        leader = max(candidates, key=lambda name: self.mean_return(name))
+        others = [name for name in candidates if name != leader]
         for index, name in enumerate(others):
             if draw < (index + 1) * self.explore:
                 return name
