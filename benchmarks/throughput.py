@@ -36,11 +36,11 @@ class Runner:
         import torch
 
         from kfdqn.agents import build_agent
+        from kfdqn.config import default_config
         from kfdqn.dsl import load_file
         from kfdqn.dsl.binding import spaces_of
         from kfdqn.envs.lookup import make_env
         from kfdqn.fuzzy import compile_knowledge
-        from kfdqn.training.config import default_config
         from kfdqn.training.run import env_spaces
 
         torch.set_num_threads(1)

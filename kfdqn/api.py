@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from kfdqn.config import TrainConfig, load_config_file, merge_config, read_toml
+from kfdqn.config.algorithms import ALGORITHMS, DEFAULT_ALGORITHM, needs_rules
 from kfdqn.errors import UsageError
 
 if TYPE_CHECKING:
@@ -31,7 +33,6 @@ if TYPE_CHECKING:
     from kfdqn.dsl.ast import KnowledgeFile
     from kfdqn.dsl.diagnostics import Diagnostic
     from kfdqn.fuzzy.module import FuzzyKnowledge
-    from kfdqn.training.config import TrainConfig
 
 __all__ = ["Policy", "Run", "compile", "lint", "load", "load_rules", "train"]
 
@@ -129,12 +130,11 @@ def _resolve_config(rules: Path | None, env: str | None, algo: str | None,
     """The config `kfdqn train` would resolve: the env's defaults, then `config` (a TOML
     file or a mapping), then `overrides`, then `episodes` / `seed`."""
     from kfdqn.envs.trust import check_file_env
-    from kfdqn.training.config import ALGORITHMS, merge_config, read_toml
 
     from_file = isinstance(config, str | Path)
     file_values: dict[str, Any] = (read_toml(Path(config)) if from_file  # type: ignore[arg-type]
                                    else dict(config or {}))
-    chosen = algo or overrides.get("algo") or file_values.get("algo") or "kfdqn"
+    chosen = algo or overrides.get("algo") or file_values.get("algo") or DEFAULT_ALGORITHM
     if chosen not in ALGORITHMS:
         raise UsageError(f"unknown algorithm {chosen!r}", hint="one of " + ", ".join(ALGORITHMS))
     env_id = env or overrides.get("env_id")
@@ -149,8 +149,8 @@ def _resolve_config(rules: Path | None, env: str | None, algo: str | None,
     if env_id is None:
         raise UsageError("no env given", hint="pass env='CartPole-v1', or name it in the rule "
                                               "file's header (`knowledge NAME for ENV`)")
-    if chosen == "kfdqn" and rules is None:
-        raise UsageError("kfdqn needs a rule file", hint="pass rules='FILE.kfr'")
+    if needs_rules(chosen) and rules is None:
+        raise UsageError(f"{chosen} needs a rule file", hint="pass rules='FILE.kfr'")
     return merge_config(str(env_id), str(chosen), file_values, dict(overrides), episodes, seed)
 
 
@@ -176,7 +176,6 @@ class Run:
     @property
     def config(self) -> TrainConfig:
         """The resolved config the run trained with (its `config.toml`)."""
-        from kfdqn.training.config import TrainConfig, load_config_file
         from kfdqn.training.run import CONFIG_NAME
 
         return load_config_file(self.dir / CONFIG_NAME, base=TrainConfig())
@@ -248,7 +247,7 @@ def train(
         rules_path = Path(rules) if rules is not None else None
         resolved = _resolve_config(rules_path, env, algo, config, overrides, episodes, seed,
                                    allow_import)
-        if rules_path is not None and resolved.algo != "kfdqn":
+        if rules_path is not None and not needs_rules(resolved.algo):
             rules_path = None  # the baselines use no rules (the CLI says so in a note)
         if out_dir is None:
             from kfdqn.training.run import default_run_dir

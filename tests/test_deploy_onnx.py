@@ -13,8 +13,8 @@ import torch
 
 import kfdqn
 from kfdqn.cli.app import main
+from kfdqn.config import TrainConfig
 from kfdqn.deploy.policy import GreedyPolicy, sample_observations
-from kfdqn.training.config import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 CARTPOLE = ROOT / "rules" / "cartpole.kfr"

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from kfdqn.cli.app import main
+from kfdqn.config import TrainConfig
 from kfdqn.errors import ConfigError
-from kfdqn.training.config import TrainConfig
 
 RULES = """\
 knowledge t for CartPole-v1

@@ -13,10 +13,10 @@ import pytest
 import torch
 
 from kfdqn.cli.app import main
+from kfdqn.config import default_config
 from kfdqn.dsl import loads
 from kfdqn.export import load_run_knowledge
 from kfdqn.fuzzy import compile_knowledge
-from kfdqn.training.config import default_config
 from kfdqn.training.run import train
 
 RULES = Path(__file__).resolve().parent.parent / "rules" / "cartpole.kfr"

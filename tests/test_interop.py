@@ -381,7 +381,7 @@ def test_convert_between_every_pair(tmp_path, capfd):
 
 
 def test_export_writes_a_runs_learned_rules_as_a_model(tmp_path, capfd):
-    from kfdqn.training.config import default_config
+    from kfdqn.config import default_config
     from kfdqn.training.run import train
 
     config = default_config("CartPole-v1", "kfdqn")

@@ -8,7 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from kfdqn.training.config import ALGORITHMS, default_config
+from kfdqn.agents import AGENT_CLASSES, Agent, build_agent
+from kfdqn.bench.plan import TRAINED_ALGOS, parse_algos
+from kfdqn.config import default_config
+from kfdqn.config.algorithms import ALGORITHMS
+from kfdqn.errors import ConfigError
 from kfdqn.training.run import train
 
 RULES = Path(__file__).resolve().parents[1] / "rules" / "cartpole.kfr"
@@ -92,3 +96,32 @@ def test_truncation_bootstraps_unless_told_otherwise():
         agent.observe(obs, 0, 1.0, obs, True, False)  # termination
         stored = agent.buffer.state_dict()["arrays"]["discount"].tolist()
         assert stored == pytest.approx([expected, 0.0])
+
+
+def test_every_registered_algorithm_builds_the_agent_its_entry_says():
+    # The registry (kfdqn.config.algorithms) names each agent class and what it needs;
+    # build_agent, the CLI choices and the bench plan all read it.
+    import numpy as np
+
+    import kfdqn
+
+    for name, spec in ALGORITHMS.items():
+        config = small_config(name)
+        knowledge = kfdqn.compile(RULES, env="CartPole-v0") if spec.needs_rules else None
+        if spec.needs_rules:
+            with pytest.raises(ValueError, match="needs a compiled knowledge"):
+                build_agent(config, 4, 2, np.random.default_rng(0))
+        agent = build_agent(config, 4, 2, np.random.default_rng(0), knowledge)
+        assert type(agent) is AGENT_CLASSES[spec.agent] and isinstance(agent, Agent)
+        assert (getattr(agent, "q_net", None) is not None) == spec.has_q_network, name
+    assert getattr(build_agent(small_config("double-dqn"), 4, 2, np.random.default_rng(0)),
+                   "double") is True
+
+
+def test_the_algorithm_choices_come_from_the_registry():
+    assert TRAINED_ALGOS == tuple(ALGORITHMS)
+    assert parse_algos(",".join(ALGORITHMS)) == list(ALGORITHMS)
+    config = default_config("CartPole-v0", "dqn")
+    config.algo = "ppo"
+    with pytest.raises(ConfigError, match="is not one of " + ", ".join(ALGORITHMS)):
+        config.validate()

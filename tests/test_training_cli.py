@@ -106,7 +106,7 @@ def test_config_file_and_set_layer_over_the_env_defaults(tmp_path, capsys):
     assert main(["train", "--rules", str(CARTPOLE), "--config", str(config_file),
                  "--set", "h1=0.3", "--seed", "5", "--episodes", "2", "--out", str(out),
                  *FAST]) == 0
-    from kfdqn.training.config import TrainConfig, load_config_file
+    from kfdqn.config import TrainConfig, load_config_file
 
     saved = load_config_file(out / "config.toml", base=TrainConfig())
     assert (saved.gamma, saved.net_arch, saved.h1, saved.seed) == (0.9, [32, 32], 0.3, 5)

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from kfdqn.errors import ConfigError
-from kfdqn.training.config import (
+from kfdqn.config import (
     FIELD_NAMES,
     TrainConfig,
     apply_overrides,
@@ -14,6 +13,7 @@ from kfdqn.training.config import (
     load_config_file,
     parse_set_options,
 )
+from kfdqn.errors import ConfigError
 
 
 def test_paper_defaults_per_env():

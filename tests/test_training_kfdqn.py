@@ -13,9 +13,9 @@ from torch.nn import functional as F
 
 from kfdqn.agents import build_agent
 from kfdqn.agents.kfdqn import hybrid_action, hyl_target
+from kfdqn.config import apply_overrides, default_config
 from kfdqn.dsl import load_file
 from kfdqn.fuzzy import compile_knowledge
-from kfdqn.training.config import apply_overrides, default_config
 
 RULES = Path(__file__).resolve().parents[1] / "rules" / "cartpole.kfr"
 

@@ -14,9 +14,9 @@ from torch.nn import functional as F
 
 from kfdqn.agents import build_agent
 from kfdqn.agents.kfdqn import hybrid_action
+from kfdqn.config import default_config
 from kfdqn.dsl import loads
 from kfdqn.fuzzy import compile_knowledge
-from kfdqn.training.config import default_config
 
 RULES_DIR = Path(__file__).resolve().parents[1] / "rules"
 

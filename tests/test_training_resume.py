@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from kfdqn.config import apply_overrides, default_config
 from kfdqn.errors import TrainingDiverged
-from kfdqn.training.config import apply_overrides, default_config
 from kfdqn.training.run import train
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,7 +68,7 @@ def test_stopped_then_resumed_equals_uninterrupted(algo, tmp_path, monkeypatch):
 _CHILD = """
 import sys, torch
 from pathlib import Path
-from kfdqn.training.config import apply_overrides, default_config
+from kfdqn.config import apply_overrides, default_config
 from kfdqn.training.run import train
 config = apply_overrides(default_config("CartPole-v0", "kfdqn"), {small})
 config.episodes = {episodes}

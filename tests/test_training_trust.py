@@ -11,10 +11,10 @@ import torch
 
 from kfdqn.agents import build_agent
 from kfdqn.agents.trust import CONTROLLERS, ControllerTrust
+from kfdqn.config import PRESETS, apply_overrides, default_config
 from kfdqn.dsl import load_file
 from kfdqn.errors import ConfigError
 from kfdqn.fuzzy import compile_knowledge
-from kfdqn.training.config import PRESETS, apply_overrides, default_config
 
 RULES = Path(__file__).resolve().parents[1] / "rules" / "cartpole.kfr"
 

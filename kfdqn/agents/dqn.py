@@ -16,7 +16,7 @@ import torch
 from kfdqn.agents.base import Agent, hard_update, obs_tensor
 from kfdqn.agents.networks import q_network
 from kfdqn.agents.replay import ReplayBuffer
-from kfdqn.training.config import TrainConfig
+from kfdqn.config import TrainConfig
 
 
 class DQNAgent(Agent):

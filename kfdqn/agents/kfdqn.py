@@ -62,7 +62,7 @@ from torch.nn import functional as F
 from kfdqn.agents.base import obs_tensor
 from kfdqn.agents.dqn import DQNAgent
 from kfdqn.agents.trust import ControllerTrust
-from kfdqn.training.config import TrainConfig
+from kfdqn.config import TrainConfig
 
 
 def hyl_target(reward_B: torch.Tensor, discount_B: torch.Tensor, target_next_BA: torch.Tensor,

@@ -17,7 +17,7 @@ from torch.nn import functional as F
 
 from kfdqn.agents.base import Agent, obs_tensor
 from kfdqn.agents.networks import policy_network
-from kfdqn.training.config import TrainConfig
+from kfdqn.config import TrainConfig
 
 _INITIAL_CAPACITY = 1024
 

@@ -12,17 +12,24 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from kfdqn.config import ABLATIONS
+from kfdqn.config.algorithms import ALGORITHMS
 from kfdqn.errors import UnreadableFileError, UsageError
 
-TRAINED_ALGOS = ("kfdqn", "dqn", "double-dqn", "dueling-dqn", "reinforce", "actor-critic")
+TRAINED_ALGOS: tuple[str, ...] = tuple(ALGORITHMS)
+"""The registry's algorithms (kfdqn.config.algorithms), each trained per seed."""
 KNOWLEDGE = "knowledge"
+"""The bench's own baseline: the rules alone, acting greedily (nothing is trained)."""
 ALGOS = (*TRAINED_ALGOS, KNOWLEDGE)
-NEEDS_RULES = ("kfdqn", KNOWLEDGE)
+NEEDS_RULES = (*(name for name, spec in ALGORITHMS.items() if spec.needs_rules), KNOWLEDGE)
+DEFAULT_ALGOS: tuple[str, ...] = (
+    *(name for name, spec in ALGORITHMS.items() if spec.has_q_network), KNOWLEDGE)
+"""`kfdqn bench`'s default --algos: the Q-learners and the rules alone."""
 
-# The design's four KFDQN ablations; each is a KFDQN run with one part switched off.
-ABLATIONS = ("no-hyas", "no-hyl", "no-update", "no-pretrain")
-# One ablation alone is named in --algos as its run label, e.g. `kfdqn-no-update`.
-ABLATION_NAMES = tuple(f"kfdqn-{ablation}" for ablation in ABLATIONS)
+# The KFDQN ablations (kfdqn.config.ABLATIONS) are KFDQN runs with one part switched off;
+# one ablation alone is named in --algos as its run label, e.g. `kfdqn-no-update`.
+ABLATED = "kfdqn"
+ABLATION_NAMES = tuple(f"{ABLATED}-{ablation}" for ablation in ABLATIONS)
 
 # Config keys that the bench sets per run itself: a --set of one would be overwritten.
 BENCH_OWNED_KEYS = {
@@ -94,7 +101,7 @@ def parse_algos(text: str) -> list[str]:
 def variant_of(name: str) -> tuple[str, str | None]:
     """An --algos name as (algorithm, ablation): `kfdqn-no-hyl` → ("kfdqn", "no-hyl")."""
     if name in ABLATION_NAMES:
-        return "kfdqn", name.removeprefix("kfdqn-")
+        return ABLATED, name.removeprefix(f"{ABLATED}-")
     return name, None
 
 
@@ -125,10 +132,12 @@ def plan_jobs(*, env_id: str, algos: Sequence[str], seeds: int, out_dir: Path,
     check_overrides(overrides)
     variants = list(dict.fromkeys(variant_of(name) for name in algos))
     if ablations:
-        variants += [("kfdqn", a) for a in ABLATIONS if ("kfdqn", a) not in variants]
+        variants += [(ABLATED, a) for a in ABLATIONS if (ABLATED, a) not in variants]
     if rules_path is None and any(algo in NEEDS_RULES for algo, _ in variants):
-        raise UsageError("kfdqn and knowledge need rules: give --rules PATH",
-                         hint="or leave kfdqn, knowledge and --ablations out of the bench")
+        needing = " and ".join(NEEDS_RULES)
+        raise UsageError(f"{needing} need rules: give --rules PATH",
+                         hint=f"or leave {', '.join(NEEDS_RULES)} and --ablations out of "
+                              "the bench")
     digest = _digest(rules_path) if rules_path is not None else None
     runs_dir = Path(out_dir) / "runs"
     jobs = []

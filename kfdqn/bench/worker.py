@@ -22,6 +22,7 @@ from typing import Any
 
 from kfdqn.atomic import atomic_write_json, atomic_write_text
 from kfdqn.bench.plan import KNOWLEDGE, RunJob
+from kfdqn.config import TrainConfig, default_config, merge_config, parse_set_options
 from kfdqn.errors import UsageError
 
 SUMMARY_FILE = "summary.json"
@@ -74,18 +75,12 @@ def check_identity(job: RunJob) -> None:
         )
 
 
-def build_config(job: RunJob):
-    """The run's TrainConfig: the env's defaults, then `--set`, then the bench's own
-    seed, episodes and ablation (those always win)."""
-    from kfdqn.training.config import apply_overrides, default_config, parse_set_options
-
-    config = default_config(job.env_id, job.algo)
-    config = apply_overrides(config, parse_set_options(list(job.overrides)))
-    config.seed = job.seed
-    if job.episodes is not None:
-        config.episodes = job.episodes
-    config.ablations = [job.ablation] if job.ablation else []
-    return config.validate()
+def build_config(job: RunJob) -> TrainConfig:
+    """The run's TrainConfig, merged as `kfdqn train` merges it (kfdqn.config.merge_config):
+    the env's defaults, then `--set`, then the bench's own seed, episodes and ablation
+    (those always win; the bench has no config file)."""
+    return merge_config(job.env_id, job.algo, {}, parse_set_options(list(job.overrides)),
+                        job.episodes, job.seed, [job.ablation] if job.ablation else [])
 
 
 def execute_job(job: RunJob, train_fn=None, evaluate_fn=None) -> dict[str, Any]:
@@ -172,9 +167,7 @@ def _execute_knowledge(job: RunJob, run_dir: Path) -> None:
     knowledge = None
     run_dir.mkdir(parents=True, exist_ok=True)
     if not (run_dir / SUMMARY_FILE).exists():
-        from kfdqn.training.config import default_config
-
-        episodes = job.episodes or default_config(job.env_id, "kfdqn").episodes
+        episodes = job.episodes or default_config(job.env_id).episodes
         knowledge = _load_knowledge(job)
         started = time.perf_counter()
         played = play_episodes(knowledge, job.env_id, episodes,

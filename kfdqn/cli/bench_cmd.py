@@ -10,6 +10,7 @@ from typing import Annotated
 
 import typer
 
+from kfdqn.bench.plan import ALGOS, DEFAULT_ALGOS, NEEDS_RULES, parse_algos, variant_of
 from kfdqn.errors import KfdqnError
 
 # The shipped rules per env, used when --rules is not given: package data of the
@@ -29,9 +30,8 @@ def register(app: typer.Typer) -> None:
             "--rules", help="The .kfr rules for kfdqn and knowledge (default: the shipped "
             "rules of the env).")] = None,
         algos: Annotated[str, typer.Option(
-            "--algos", help="Comma-separated: kfdqn, dqn, double-dqn, dueling-dqn, "
-            "reinforce, actor-critic, knowledge; or one KFDQN ablation, e.g. "
-            "kfdqn-no-update.")] = "kfdqn,dqn,double-dqn,dueling-dqn,knowledge",
+            "--algos", help=f"Comma-separated: {', '.join(ALGOS)}; or one KFDQN ablation, "
+            "e.g. kfdqn-no-update.")] = ",".join(DEFAULT_ALGOS),
         seeds: Annotated[int, typer.Option(
             "--seeds", min=1, help="Seeds per algorithm (0…N-1, or from --first-seed).")] = 10,
         first_seed: Annotated[int, typer.Option(
@@ -59,7 +59,6 @@ def register(app: typer.Typer) -> None:
         quiet: Annotated[bool, typer.Option("--quiet", help="No progress display.")] = False,
     ) -> None:
         """Benchmark algorithms over seeds; rerun the same command to resume."""
-        from kfdqn.bench.plan import NEEDS_RULES, parse_algos, variant_of
         from kfdqn.bench.runner import BenchOptions, run_bench
 
         names = parse_algos(algos)

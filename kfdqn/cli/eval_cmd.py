@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from kfdqn.training.config import MAX_SEED
+from kfdqn.config import MAX_SEED
 
 
 def register(app: typer.Typer) -> None:

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from kfdqn.training.config import MAX_SEED
+from kfdqn.config import MAX_SEED
 
 
 def _format_summary(summary: dict, header: str) -> str:

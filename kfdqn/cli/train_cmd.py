@@ -8,8 +8,9 @@ from typing import Annotated
 
 import typer
 
+from kfdqn.config import MAX_SEED
+from kfdqn.config.algorithms import ALGORITHMS, DEFAULT_ALGORITHM, choices_text, needs_rules
 from kfdqn.errors import UsageError
-from kfdqn.training.config import MAX_SEED
 
 
 def register(app: typer.Typer) -> None:
@@ -20,8 +21,7 @@ def register(app: typer.Typer) -> None:
         env: Annotated[str | None, typer.Option(
             "--env", "-e", help="Env id (default: the rule file's `for ENV` header).")] = None,
         algo: Annotated[str | None, typer.Option(
-            "--algo", "-a", help="kfdqn (default), dqn, double-dqn, dueling-dqn, reinforce, "
-                                 "actor-critic.")] = None,
+            "--algo", "-a", help=choices_text() + ".")] = None,
         episodes: Annotated[int | None, typer.Option(
             "--episodes", "-n", help="Training episodes.")] = None,
         seed: Annotated[int | None, typer.Option(
@@ -49,15 +49,14 @@ def register(app: typer.Typer) -> None:
         Config: the env's paper defaults, then --config, then --set, then --episodes /
         --seed. The run directory gets config.toml, rules.kfr, metrics.jsonl,
         checkpoints/ and summary.json."""
-        from kfdqn.envs.trust import check_file_env
-        from kfdqn.fuzzy.loading import rule_file_env
-        from kfdqn.training.config import (
-            ALGORITHMS,
+        from kfdqn.config import (
             TrainConfig,
             merge_config,
             parse_set_options,
             read_toml,
         )
+        from kfdqn.envs.trust import check_file_env
+        from kfdqn.fuzzy.loading import rule_file_env
         from kfdqn.training.run import default_run_dir
 
         if resume:
@@ -66,7 +65,7 @@ def register(app: typer.Typer) -> None:
             if set_values or config_file is not None:
                 raise UsageError("--resume continues a run with its saved config",
                                  hint="drop --set/--config (only --episodes may change)")
-            from kfdqn.training.config import load_config_file
+            from kfdqn.config import load_config_file
             from kfdqn.training.run import CONFIG_NAME
 
             if not (out / CONFIG_NAME).is_file():
@@ -82,7 +81,8 @@ def register(app: typer.Typer) -> None:
 
         file_values = read_toml(config_file) if config_file is not None else {}
         overrides = parse_set_options(set_values or [])
-        chosen_algo = algo or overrides.get("algo") or file_values.get("algo") or "kfdqn"
+        chosen_algo = (algo or overrides.get("algo") or file_values.get("algo")
+                       or DEFAULT_ALGORITHM)
         if chosen_algo not in ALGORITHMS:
             raise UsageError(f"unknown algorithm {chosen_algo!r}",
                              hint="one of " + ", ".join(ALGORITHMS))
@@ -99,11 +99,11 @@ def register(app: typer.Typer) -> None:
             raise UsageError("no env given",
                              hint="pass --env ID, or name it in the rule file's header "
                                   "(`knowledge NAME for ENV`)")
-        if chosen_algo == "kfdqn" and rules is None:
-            raise UsageError("kfdqn needs a rule file", hint="pass --rules FILE.kfr")
+        if needs_rules(chosen_algo) and rules is None:
+            raise UsageError(f"{chosen_algo} needs a rule file", hint="pass --rules FILE.kfr")
         config = merge_config(str(env_id), str(chosen_algo), file_values, overrides,
                               episodes, seed)
-        if rules is not None and chosen_algo != "kfdqn":
+        if rules is not None and not needs_rules(chosen_algo):
             sys.stderr.write(f"note: {chosen_algo} does not use rules; {rules} is ignored\n")
             rules = None
         run_dir = out if out is not None else default_run_dir(config)
@@ -156,7 +156,7 @@ def _report_outcome(summary: dict, run_dir: Path) -> None:
     except (OSError, ValueError):
         records = []  # the summary above stands; no comparison made up
     algo = str(summary.get("algo"))
-    for line in outcome_lines(records, has_rules=algo == "kfdqn"):
+    for line in outcome_lines(records, has_rules=needs_rules(algo)):
         sys.stderr.write(line + "\n")
     sys.stderr.write("next:\n")
     for line in next_commands(run_dir, algo, names_code(str(summary.get("env_id", "")))):

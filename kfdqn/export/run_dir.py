@@ -72,11 +72,11 @@ def recorded_source(run_dir: Path, payload: dict[str, Any]) -> Path | None:
 def load_run_knowledge(run_dir: Path, checkpoint: Path | None = None) -> RunKnowledge:
     """The guiding knowledge of the run in `run_dir`, from `checkpoint` (a checkpoint
     file or a directory holding `last.pt`; default `RUN_DIR/checkpoints/last.pt`)."""
+    from kfdqn.config import TrainConfig, load_config_file
     from kfdqn.dsl import loads
     from kfdqn.dsl.source import strip_bom
     from kfdqn.fuzzy import compile_knowledge
     from kfdqn.training.checkpoint import CHECKPOINT_NAME
-    from kfdqn.training.config import TrainConfig, load_config_file
     from kfdqn.training.run import CHECKPOINT_DIR, CONFIG_NAME, RULES_NAME
 
     run_dir = Path(run_dir)

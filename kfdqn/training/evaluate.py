@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from kfdqn.config.algorithms import ALGORITHMS, needs_rules
 from kfdqn.errors import UsageError
 
 POLICIES = ("agent", "q", "knowledge", "rules")
@@ -32,10 +33,10 @@ def load_agent(run_dir: Path, allow_import: bool = False):
     import torch
 
     from kfdqn.agents import build_agent
+    from kfdqn.config import TrainConfig, load_config_file
     from kfdqn.envs.lookup import make_env
     from kfdqn.envs.trust import check_file_env
     from kfdqn.training.checkpoint import CheckpointError, load_checkpoint
-    from kfdqn.training.config import TrainConfig, load_config_file
     from kfdqn.training.run import (
         CHECKPOINT_DIR,
         CONFIG_NAME,
@@ -55,7 +56,7 @@ def load_agent(run_dir: Path, allow_import: bool = False):
     env = make_env(config.env_id)
     obs_dim, n_actions = env_spaces(env)
     knowledge = None
-    if config.algo == "kfdqn":
+    if needs_rules(config.algo):
         tree = load_rules(run_dir / RULES_NAME, env)
         knowledge = compile_rules(tree, n_actions, obs_dim, config)
     bounds = obs_bounds(env)
@@ -83,21 +84,21 @@ def evaluate(run_dir: Path, episodes: int | None = None, seed: int | None = None
     if policy not in POLICIES:
         raise UsageError(f"unknown policy {policy!r}", hint=f"one of {', '.join(POLICIES)}")
     config, agent = load_agent(run_dir, allow_import)
-    if policy in ("knowledge", "rules") and config.algo != "kfdqn":
+    if policy in ("knowledge", "rules") and not needs_rules(config.algo):
         raise UsageError(f"policy {policy!r} needs a KFDQN run")
-    if policy == "q" and config.algo in ("reinforce", "actor-critic"):
+    if policy == "q" and not ALGORITHMS[config.algo].has_q_network:
         raise UsageError(f"policy 'q' needs a Q-network; {config.algo} has none")
     episodes = config.eval_episodes if episodes is None else episodes
     if episodes < 1:
         raise UsageError("--episodes must be at least 1")
     seed = config.eval_seed if seed is None else seed
-    from kfdqn.training.config import MAX_SEED
+    from kfdqn.config import MAX_SEED
 
     if not 0 <= seed <= MAX_SEED:
         # eval_seed comes from the run's config.toml, which may have been edited.
         raise UsageError(f"test seed {seed} is outside 0…{MAX_SEED}",
                          hint="pass --seed N, or fix eval_seed in the run's config.toml")
-    if config.algo == "kfdqn":
+    if needs_rules(config.algo):  # KFDQN's greedy_action takes the policy
         def choose(obs: np.ndarray) -> int:
             return agent.greedy_action(obs, policy)
     else:

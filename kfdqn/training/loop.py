@@ -17,8 +17,8 @@ from typing import IO, Any
 import numpy as np
 
 from kfdqn.agents.base import Agent
+from kfdqn.config import TrainConfig
 from kfdqn.errors import TrainingDiverged
-from kfdqn.training.config import TrainConfig
 
 
 def episode_seed(seed: int, episode: int) -> int:

@@ -16,6 +16,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from kfdqn.config.algorithms import needs_rules
+
 LAST = 100
 """Episodes of each learning controller summarised (its last, most trained ones)."""
 
@@ -75,7 +77,7 @@ def next_commands(run_dir: Path, algo: str, env_is_code: bool) -> list[str]:
     run = shlex.quote(str(run_dir))
     trust = " --allow-import" if env_is_code else ""  # the run's config names code
     commands = [(f"kfdqn eval {run}{trust}", "greedy test episodes on unseen seeds")]
-    if algo == "kfdqn":
+    if needs_rules(algo):  # a run with rules writes learned.kfr
         commands.append((f"kfdqn export {run} --diff", "the learned rules, and what changed"))
     width = max(len(command) for command, _ in commands)
     return [f"  {command:<{width}}  # {why}" for command, why in commands]

@@ -20,6 +20,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kfdqn.atomic import atomic_write_bytes, atomic_write_text
+from kfdqn.config import TrainConfig, dumps_toml, load_config_file
+from kfdqn.config.algorithms import needs_rules
 from kfdqn.errors import ConfigError, KfdqnError, UsageError
 from kfdqn.training.checkpoint import (
     CHECKPOINT_NAME,
@@ -27,7 +29,6 @@ from kfdqn.training.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from kfdqn.training.config import TrainConfig, dumps_toml, load_config_file
 
 if TYPE_CHECKING:  # the exporter pulls in torch; import it where it runs
     from kfdqn.export import ExportResult
@@ -228,6 +229,7 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
                 f"{out_dir} already exists; refusing to overwrite it",
                 hint="add --resume to continue that run, or pick another --out")
     config.validate()
+    uses_rules = needs_rules(config.algo)  # KFDQN: keeps rules.kfr, writes learned.kfr
     torch.set_num_threads(1)
 
     env = make_env(config.env_id)
@@ -235,7 +237,7 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
         obs_dim, n_actions = env_spaces(env)
         knowledge = tree = None
         rules_bytes = b""
-        if config.algo == "kfdqn":
+        if uses_rules:
             if rules_path is None and resume:
                 # The run keeps the exact rule text it trained on; without it the
                 # checkpoint's knowledge has no file to be checked against or exported to.
@@ -287,7 +289,7 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
         else:
             checkpoints.mkdir(parents=True, exist_ok=True)
             atomic_write_text(out_dir / CONFIG_NAME, dumps_toml(config))
-            if config.algo == "kfdqn":
+            if uses_rules:
                 atomic_write_bytes(run_rules, rules_bytes)
             atomic_write_bytes(metrics_path, b"")
 
@@ -305,10 +307,10 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
                 else None,
                 "rules_source": rules_source,
                 # What the resume check above compares the run's rules.kfr against.
-                "rules_sha256": _sha256(rules_bytes) if config.algo == "kfdqn" else None,
+                "rules_sha256": _sha256(rules_bytes) if uses_rules else None,
             })
             last_checkpoint["episode"] = next_episode
-            if config.algo == "kfdqn":
+            if uses_rules:
                 # Export hook (kfdqn.export): learned.kfr follows every checkpoint, so a
                 # run stopped at any point leaves the rules as of its last checkpoint.
                 write_learned_rules(out_dir, agent, rules_bytes.decode("utf-8"))
@@ -340,7 +342,7 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
         env.close()
 
     learned = unfavoured = None
-    if config.algo == "kfdqn":
+    if uses_rules:
         # "utf-8", not "utf-8-sig": the exporter keeps a BOM as `kfdqn export` does.
         exported = write_learned_rules(out_dir, agent, rules_bytes.decode("utf-8"))
         learned, unfavoured = out_dir / LEARNED_NAME, actions_unfavoured(exported)

@@ -1,4 +1,5 @@
-"""The training configuration: one flat dataclass, a docstring per field.
+"""The training configuration: one flat dataclass, a docstring per field (the config
+room: below the agents and training, which read it; it imports only kfdqn.errors).
 
 Field names follow Stable-Baselines3 where SB3 has the same idea (`learning_rate`,
 `buffer_size`, `learning_starts`, `batch_size`, `target_update_interval`,
@@ -10,34 +11,28 @@ the project's default ("kfdqn": trust that follows the evidence) and the paper's
 algorithm ("paper"); `PRESETS` lists the keys each sets.
 
 The config is written into each run directory as `config.toml` (flat keys), read back
-on `--resume` and by `kfdqn eval`.
+on `--resume` and by `kfdqn eval`. `merge_config` is the one merge order (defaults →
+file → `--set` → flags) of `kfdqn train`, `kfdqn.train` and the bench's runs; the
+algorithm names come from `kfdqn.config.algorithms`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from kfdqn.config.algorithms import ALGORITHMS, DEFAULT_ALGORITHM
 from kfdqn.errors import ConfigError, UnreadableFileError
 
 try:
     import tomllib
 except ImportError:  # Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
-
-ALGORITHMS: tuple[str, ...] = (
-    "kfdqn",
-    "dqn",
-    "double-dqn",
-    "dueling-dqn",
-    "reinforce",
-    "actor-critic",
-)
-"""Every `--algo` value."""
 
 ABLATIONS: tuple[str, ...] = ("no-hyas", "no-hyl", "no-update", "no-pretrain")
 """KFDQN ablation switches (the paper's section 5.2.5 / 5.3.4 plus two more)."""
@@ -67,8 +62,8 @@ class TrainConfig:
     env_id: str = "CartPole-v0"
     """The environment: a Gymnasium id, `module:Class`, or a project env (`robot-goal`)."""
 
-    algo: str = "kfdqn"
-    """One of: kfdqn, dqn, double-dqn, dueling-dqn, reinforce, actor-critic."""
+    algo: str = DEFAULT_ALGORITHM
+    """A name in `kfdqn.config.algorithms.ALGORITHMS` (kfdqn, dqn, …)."""
 
     seed: int = 0
     """Seeds network initialisation, replay sampling, exploration and every episode's
@@ -295,7 +290,7 @@ def _family(env_id: str) -> str:
     return "other"
 
 
-def default_config(env_id: str, algo: str = "kfdqn") -> TrainConfig:
+def default_config(env_id: str, algo: str = DEFAULT_ALGORITHM) -> TrainConfig:
     """The paper's settings for CartPole, MountainCar and the robot envs; for any other
     Discrete/Box env the paper's shared settings with a decaying ε (a constant ε of
     0.01 explores too little for an arbitrary task)."""
@@ -403,8 +398,6 @@ def _example(value: Any) -> str:
 
 
 def _unknown_key(name: str) -> ConfigError:
-    import difflib
-
     close = difflib.get_close_matches(name, FIELD_NAMES, n=3)
     hint = (f"did you mean {' or '.join(close)}? " if close else "") + (
         "valid keys: " + ", ".join(FIELD_NAMES))
@@ -437,10 +430,10 @@ def apply_overrides(config: TrainConfig, values: dict[str, Any]) -> TrainConfig:
 
 def merge_config(env_id: str, algo: str, file_values: dict[str, Any],
                  overrides: dict[str, Any], episodes: int | None = None,
-                 seed: int | None = None) -> TrainConfig:
-    """The one merge order of a run's config: the env's defaults, then a config file's
-    values, then `--set` overrides, then the explicit env, algorithm, episodes and seed;
-    validated."""
+                 seed: int | None = None, ablations: list[str] | None = None) -> TrainConfig:
+    """The one merge order of a run's config (`kfdqn train`, `kfdqn.train`, each bench
+    run): the env's defaults, then a config file's values, then `--set` overrides, then
+    the explicit env, algorithm, episodes, seed and ablations (the flags); validated."""
     config = default_config(env_id, algo)
     config = apply_overrides(config, file_values)
     config = apply_overrides(config, overrides)
@@ -449,6 +442,8 @@ def merge_config(env_id: str, algo: str, file_values: dict[str, Any],
         config.episodes = episodes
     if seed is not None:
         config.seed = seed
+    if ablations is not None:
+        config.ablations = list(ablations)
     return config.validate()
 
 
@@ -494,7 +489,7 @@ def load_config_file(path: Path, base: TrainConfig | None = None) -> TrainConfig
     data = read_toml(path)
     if base is None:
         base = default_config(str(data.get("env_id", "CartPole-v0")),
-                              str(data.get("algo", "kfdqn")))
+                              str(data.get("algo", DEFAULT_ALGORITHM)))
     return apply_overrides(base, data)
 
 
