@@ -53,7 +53,7 @@ def _options(
 COMMAND_MODULES: tuple[str, ...] = ("lint_cmd", "fmt_cmd", "envs_cmd", "bench_cmd", "train_cmd",
                                     "eval_cmd", "play_cmd", "explain_cmd", "plot_cmd", "export_cmd",
                                     "diff_cmd", "rules_cmd", "interop_cmd",
-                                    "lsp_cmd")
+                                    "lsp_cmd", "distill_cmd")
 
 for _module in COMMAND_MODULES:
     importlib.import_module(f"kfdqn.cli.{_module}").register(app)

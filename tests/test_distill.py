@@ -1,0 +1,229 @@
+"""`kfdqn distill` on tiny real runs (a few CartPole episodes of at most 60 steps): what
+is written, that it lints clean and survives `fmt`, determinism, backups and errors. How
+good the distilled rules are is the benchmark's business (benchmarks/distill.sh)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import kfdqn
+from kfdqn.cli.app import main
+from kfdqn.cli.fmt_cmd import format_text
+from kfdqn.distill.induce import Favour, select_rules
+from kfdqn.distill.render import BEGIN_MARK, END_MARK, FLAG_PREFIX, Flag, render
+from kfdqn.dsl import loads
+from kfdqn.dsl.parser import parse_syntax
+
+ROOT = Path(__file__).resolve().parent.parent
+PARTIAL = ROOT / "benchmarks" / "knowledge" / "CartPole-v1" / "partial.kfr"
+MOUNTAINCAR = ROOT / "rules" / "mountaincar.kfr"
+SMALL = ["--states", "400", "--episodes", "2"]
+SHORT = {"guided_episodes": 2, "knowledge_sync": 2, "checkpoint_every": 2,
+         "learning_starts": 32, "max_episode_steps": 60}
+
+VOCABULARY = """\
+# CartPole words, no rules yet.
+knowledge words for CartPole-v1
+
+input angle = obs[2] in [-0.21, 0.21] {
+    left  = gaussian(-0.1, 0.09)
+    right = gaussian(0.1, 0.09)
+}
+
+action push_left  = 0
+action push_right = 1
+
+output {
+    small = 0
+    large = 1
+    default small
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("distill")
+    source = root / "mine.kfr"
+    shutil.copy(PARTIAL, source)
+    kfdqn.train(source, "CartPole-v1", episodes=4, seed=0, out=root / "kf", **SHORT)
+    kfdqn.train(None, "CartPole-v1", algo="dqn", episodes=4, seed=0, out=root / "dqn",
+                checkpoint_every=2, learning_starts=32, max_episode_steps=60)
+    (root / "words.kfr").write_text(VOCABULARY, encoding="utf-8")
+    return {"root": root, "source": source, "kf": root / "kf", "dqn": root / "dqn",
+            "words": root / "words.kfr"}
+
+
+def _distill(capfd, *args) -> tuple[int, str, str]:
+    code = main(["distill", *map(str, args)])
+    out, err = capfd.readouterr()
+    return code, out, err
+
+
+def test_distilled_file_lints_clean_keeps_the_users_rules_and_formats(runs, capfd, tmp_path):
+    out = tmp_path / "distilled.kfr"
+    code, stdout, err = _distill(capfd, runs["kf"], "--new-inputs", "--out", out, *SMALL)
+    assert code == 0, err
+    assert stdout.strip() == str(out)
+    text = out.read_text(encoding="utf-8")
+    assert main(["export", str(runs["kf"])]) == 0
+    exported = capfd.readouterr()[0]
+    # the user's file with its consequents as exported, untouched but for inserted lines
+    lines = text.splitlines()
+    assert lines[:len(exported.splitlines())] == exported.splitlines() or all(
+        line in lines for line in exported.splitlines())
+    assert [r.name.text for r in loads(text).rules][:2] == ["falling_left", "falling_right"]
+    assert BEGIN_MARK in text and END_MARK in text
+    assert "rule distilled_1:" in text and "# support " in text and "agreement" in text
+    assert kfdqn.lint(out, "CartPole-v1") == []
+    # fmt: the canonical text means the same, and fmt of that is a fixed point
+    formatted, problems = format_text(text, str(out))
+    assert problems == [] and formatted is not None
+    assert parse_syntax(formatted, "f")[0] == parse_syntax(text, "t")[0]
+    assert format_text(formatted, "again")[0] == formatted
+    assert "fidelity on" in err and "distilled rules alone" in err
+
+    code, diff, _ = (main(["diff", str(PARTIAL), str(out)]), *capfd.readouterr())
+    assert code == 0
+    assert "distilled_1" in diff and "added" in diff
+
+
+def test_new_inputs_are_marked_suggested_and_read_unread_indices(runs, capfd, tmp_path):
+    out = tmp_path / "d.kfr"
+    code, _, err = _distill(capfd, runs["kf"], "--new-inputs", "--out", out, *SMALL)
+    assert code == 0, err
+    tree = loads(out.read_text(encoding="utf-8"))
+    new = [i for i in tree.inputs if i.name.text != "pole_velocity"]
+    assert new, "a 4-value observation read at one index leaves three to suggest"
+    for item in new:
+        assert item.expr.index in (0, 1, 2)  # obs[3] is the file's own input
+        assert any("suggested by kfdqn distill" in c for c in item.comments)
+    rules_read = {c.input.text for r in tree.rules for c in
+                  (r.antecedent.operands if hasattr(r.antecedent, "operands")
+                   else (r.antecedent,))}
+    assert {i.name.text for i in new} <= rules_read  # no suggested input is left unused
+
+
+def test_same_seed_same_file_and_report(runs, capfd, tmp_path):
+    reports, texts = [], []
+    for name in ("a", "b"):
+        out = tmp_path / f"{name}.kfr"
+        code, stdout, err = _distill(capfd, runs["kf"], "--new-inputs", "--out", out,
+                                     "--json", *SMALL)
+        assert code == 0, err
+        report = json.loads(stdout)
+        for key in ("seconds", "out"):
+            report.pop(key)
+        reports.append(report)
+        texts.append(out.read_bytes())
+    assert texts[0] == texts[1]
+    assert reports[0] == reports[1]
+    report = reports[0]
+    assert set(report["returns"]) == {"distilled", "agent", "written", "exported"}
+    assert 0.0 <= report["fidelity"]["distilled"] <= 1.0
+    assert report["rules"]["total"] == report["rules"]["user"] + report["rules"]["new"]
+    assert report["rules"]["new"] <= 16
+
+
+def test_in_place_keeps_backups_and_out_never_overwrites_the_users_file(runs, capfd):
+    source = runs["source"]
+    before = source.read_bytes()
+    code, _, err = _distill(capfd, runs["kf"], "--out", source, *SMALL)
+    assert code == 2 and "--in-place" in err and "Traceback" not in err
+    assert source.read_bytes() == before
+
+    code, _, err = _distill(capfd, runs["kf"], "--in-place", *SMALL)
+    assert code == 0, err
+    backup = source.with_name(source.name + ".bak")
+    assert backup.read_bytes() == before
+    assert BEGIN_MARK in source.read_text(encoding="utf-8")
+    # the file now differs from what the run started from: a second --in-place refuses
+    code, _, err = _distill(capfd, runs["kf"], "--in-place", *SMALL)
+    assert code == 1 and "has changed" in err
+    assert backup.read_bytes() == before
+    source.write_bytes(before)
+    code, _, err = _distill(capfd, runs["kf"], "--in-place", *SMALL)
+    assert code == 0, err
+    assert backup.read_bytes() == before  # never overwritten: the next goes to .bak.1
+    assert source.with_name(source.name + ".bak.1").read_bytes() == before
+    source.write_bytes(before)
+
+
+def test_vocabulary_distils_a_dqn_run(runs, capfd, tmp_path):
+    out = tmp_path / "words-distilled.kfr"
+    code, stdout, err = _distill(capfd, runs["dqn"], "--vocabulary", runs["words"],
+                                 "--out", out, "--json", *SMALL)
+    assert code == 0, err
+    report = json.loads(stdout)
+    assert report["algo"] == "dqn" and report["rules"]["user"] == 0
+    assert report["returns"]["written"] is None  # a file of words has no rules to play
+    assert report["rules"]["new"] >= 1
+    assert kfdqn.lint(out, "CartPole-v1") == []
+    assert out.read_text(encoding="utf-8").startswith(VOCABULARY)
+
+
+@pytest.mark.parametrize("case, code, words", [
+    ("missing", 2, "no such run directory"),
+    ("no-checkpoint", 1, "checkpoint"),
+    ("dqn-without-vocabulary", 2, "--vocabulary"),
+    ("other-env", 2, "MountainCar-v0"),
+    ("wrong-obs-size", 1, "obs[7]"),
+    ("json-to-stdout", 2, "--json"),
+])
+def test_bad_input_is_a_message_and_an_exit_code(runs, capfd, tmp_path, case, code, words):
+    args: list = []
+    if case == "missing":
+        args = [tmp_path / "nothing"]
+    elif case == "no-checkpoint":
+        broken = tmp_path / "broken"
+        shutil.copytree(runs["kf"], broken)
+        shutil.rmtree(broken / "checkpoints")
+        args = [broken]
+    elif case == "dqn-without-vocabulary":
+        args = [runs["dqn"]]
+    elif case == "other-env":
+        args = [runs["dqn"], "--vocabulary", MOUNTAINCAR]
+    elif case == "wrong-obs-size":
+        bad = tmp_path / "bad.kfr"
+        bad.write_text(VOCABULARY.replace("obs[2]", "obs[7]"), encoding="utf-8")
+        args = [runs["dqn"], "--vocabulary", bad]
+    elif case == "json-to-stdout":
+        args = [runs["kf"], "--json"]
+    got, stdout, err = _distill(capfd, *args, *SMALL)
+    assert got == code, err
+    assert words in err and "Traceback" not in err
+    assert stdout == ""
+
+
+def test_render_keeps_bom_crlf_and_flags_above_the_rule():
+    text = "\ufeff" + PARTIAL.read_text(encoding="utf-8").replace("\n", "\r\n")
+    tree = loads(text[1:])
+    rule = tree.rules[0]
+    flag = Flag(rule, f"{FLAG_PREFIX} the agent contradicts this rule")
+    out = render(text, tree, [flag], [], ["# a note"], [])
+    assert out.startswith("\ufeff") and "\n" not in out.replace("\r\n", "")
+    lines = out[1:].split("\r\n")
+    at = lines.index(f"{FLAG_PREFIX} the agent contradicts this rule")
+    assert lines[at + 1].startswith("rule falling_left:")
+    assert loads(out[1:]).rules[0].comments == (f"{FLAG_PREFIX} the agent contradicts this rule",)
+
+
+def test_selection_finds_the_agents_boundary_and_stops():
+    # one input with sets low/high; the agent takes action 1 exactly where x is high
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, 2000)
+    mu = np.stack([np.clip(0.5 - x, 0, 1), np.clip(0.5 + x, 0, 1)], axis=1)
+    labels = (x > 0).astype(np.int64)
+    favours = [Favour(a, f"a{a}", "large", np.eye(2)[a]) for a in (0, 1)]
+    selection = select_rules(mu, [("x", "low"), ("x", "high")], labels, np.zeros((2000, 2)),
+                             favours, set(), {}, max_rules=8, max_length=2, min_gain=0.001,
+                             min_support=0.005)
+    assert selection.fidelity_after == 1.0
+    assert len(selection.chosen) <= 2
+    assert {(c.conditions, c.favour.action_index) for c in selection.chosen} <= {
+        ((("x", "high"),), 1), ((("x", "low"),), 0)}
