@@ -110,25 +110,30 @@ def _predictions(num_NA: np.ndarray, f_NC: np.ndarray, favour: Favour) -> np.nda
 
 
 def _best_addition(num_NA: np.ndarray, firing_NC: np.ndarray, labels_N: np.ndarray,
-                   favours: list[Favour], allowed_C: np.ndarray, chunk: int = 256
+                   favours: list[Favour], allowed_C: np.ndarray,
+                   agrees_CA: np.ndarray | None = None, chunk: int = 256
                    ) -> tuple[float, int, int] | None:
-    """(accuracy, candidate, favour index) of the best single addition, or None."""
+    """(accuracy, candidate, favour index) of the best single addition, or None. With
+    `agrees_CA`, a candidate may favour only an action it agrees with."""
     best: tuple[float, int, int] | None = None
-    columns = np.flatnonzero(allowed_C)
-    for start in range(0, len(columns), chunk):
-        part = columns[start:start + chunk]
-        f_NC = firing_NC[:, part]
-        for fi, favour in enumerate(favours):
-            acc_C = (_predictions(num_NA, f_NC, favour) == labels_N[:, None]).mean(axis=0)
+    for fi, favour in enumerate(favours):
+        mask_C = allowed_C if agrees_CA is None else allowed_C & agrees_CA[:, favour.action_index]
+        columns = np.flatnonzero(mask_C)
+        for start in range(0, len(columns), chunk):
+            part = columns[start:start + chunk]
+            acc_C = (_predictions(num_NA, firing_NC[:, part], favour)
+                     == labels_N[:, None]).mean(axis=0)
             top = int(np.argmax(acc_C))
-            if best is None or acc_C[top] > best[0]:
+            if best is None or acc_C[top] > best[0] or (
+                    acc_C[top] == best[0] and (int(part[top]), fi) < (best[1], best[2])):
                 best = (float(acc_C[top]), int(part[top]), fi)
     return best
 
 
 def _paying_addition(num_NA: np.ndarray, firing_NC: np.ndarray, labels_N: np.ndarray,
                      favours: list[Favour], wanted: list[int], where: list[np.ndarray],
-                     owe_sets: bool) -> tuple[float, int, int] | None:
+                     owe_sets: bool, agrees_CA: np.ndarray | None
+                     ) -> tuple[float, int, int] | None:
     """The best rule that pays what is owed: a rule over the candidates of `where[0]`
     (those reading an owed set, when sets are owed), favouring an owed action (indices
     `wanted` into `favours`) if one can; without owed sets, any free candidate for an
@@ -140,7 +145,8 @@ def _paying_addition(num_NA: np.ndarray, firing_NC: np.ndarray, labels_N: np.nda
             if found is not None:
                 return found[0], found[1], wanted[found[2]]
         if owe_sets:
-            return _best_addition(num_NA, firing_NC, labels_N, favours, allowed)
+            return (_best_addition(num_NA, firing_NC, labels_N, favours, allowed, agrees_CA)
+                    or _best_addition(num_NA, firing_NC, labels_N, favours, allowed))
     return None
 
 
@@ -149,18 +155,28 @@ def select_rules(mu_NS: np.ndarray, set_keys: list[Condition], labels_N: np.ndar
                  exclude: set[frozenset[Condition]], required: dict[str, list[str]],
                  max_rules: int, max_length: int, min_gain: float, min_support: float,
                  must_read: frozenset[str] = frozenset(),
-                 must_favour: frozenset[int] = frozenset()) -> Selection:
+                 must_favour: frozenset[int] = frozenset(),
+                 min_agreement: float = 0.0) -> Selection:
     """Greedy forward selection (module docstring).
 
     `required` maps inputs whose every set must be read once one is (the suggested
     inputs) to their set names; the inputs in `must_read` must be read from the start,
     and each action in `must_favour` needs a rule favouring it (a file with no rules of
     its own: lint wants every set used and every action favoured). What these owe is
-    paid from the budget, with rules that gain less than `min_gain` if need be."""
+    paid from the budget, with rules that gain less than `min_gain` if need be.
+
+    A rule may favour only an action the agent takes in at least `min_agreement` of the
+    firing-weighted states where it fires (so that each rule reads as true on its own,
+    not only as a counterweight to others); a rule that pays for an owed set or action
+    keeps to that too where any candidate can."""
     candidates = candidate_conditions(set_keys, max_length, exclude)
     firing_NC = firing_of(mu_NS, candidates)
     support_C = firing_NC.mean(axis=0)
     usable_C = support_C >= min_support
+    onehot_NA = np.eye(base_num_NA.shape[1])[labels_N]
+    totals_C = firing_NC.sum(axis=0)
+    share_CA = (firing_NC.T @ onehot_NA) / np.where(totals_C > 0, totals_C, 1.0)[:, None]
+    agrees_CA = share_CA >= min_agreement if min_agreement > 0 else None
     num_NA = base_num_NA.astype(np.float64).copy()
     start_fidelity = current = _accuracy(num_NA, labels_N)
     chosen: list[Chosen] = []
@@ -193,15 +209,15 @@ def select_rules(mu_NS: np.ndarray, set_keys: list[Condition], labels_N: np.ndar
         wanted = [i for i, f in enumerate(favours) if f.action_index in owed_actions]
         if debt and (debt >= budget or pay_first):
             best = _paying_addition(num_NA, firing_NC, labels_N, favours, wanted, where,
-                                    bool(owed_sets))
+                                    bool(owed_sets), agrees_CA)
         else:
-            best = _best_addition(num_NA, firing_NC, labels_N, favours, allowed_C)
+            best = _best_addition(num_NA, firing_NC, labels_N, favours, allowed_C, agrees_CA)
         if best is None or best[0] - current < min_gain:
             if not debt:
                 break
             # what is left of the budget pays what is owed
             best = _paying_addition(num_NA, firing_NC, labels_N, favours, wanted, where,
-                                    bool(owed_sets))
+                                    bool(owed_sets), agrees_CA)
             if best is None:
                 break
         accuracy, c, fi = best

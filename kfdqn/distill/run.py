@@ -49,6 +49,9 @@ class DistillSettings:
     min_gain: float = 0.001
     """A rule must raise the training fidelity by this share to be added."""
     min_support: float = 0.005
+    min_agreement: float = 0.5
+    """A new rule favours only an action the agent takes in this share of the states
+    where the rule fires (firing-weighted)."""
     gather_episodes: int = 10
     dagger_rounds: int = 2
     dagger_episodes: int = 5
@@ -302,7 +305,8 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
         return select_rules(memberships(batch), set_keys, batch_labels,
                             _numerator(base, batch), favours, exclude, required,
                             settings.max_rules, settings.max_length, settings.min_gain,
-                            settings.min_support, must_read, must_favour)
+                            settings.min_support, must_read, must_favour,
+                            settings.min_agreement)
 
     taken = {r.name.text for r in vocab.tree.rules if r.name is not None}
     names = [n for n in (f"distilled_{i}" for i in range(1, 10 * settings.max_rules + 1))
@@ -395,6 +399,10 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
         "share",
         "# of them where the agent takes the rule's action.",
     ]
+    if not rules:
+        block.append("# No rule over this file's inputs and sets raised the fidelity by "
+                     f"{100 * settings.min_gain:g} % or more"
+                     + ("." if settings.new_inputs else "; --new-inputs may find some."))
     text = render(vocab.text, vocab.tree, flags, inputs, block, rules)
     filename = f"distilled from {run_dir}"
     tree, diagnostics = parse(strip_bom(text), filename, _env_spaces(env_id))
