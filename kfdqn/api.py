@@ -21,9 +21,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from kfdqn.config import TrainConfig, load_config_file, merge_config, read_toml
+from kfdqn.config import TrainConfig, merge_config, read_toml
 from kfdqn.config.algorithms import ALGORITHMS, DEFAULT_ALGORITHM, needs_rules
 from kfdqn.errors import UsageError
+from kfdqn.rundir import LEARNED_NAME, METRICS_NAME, SUMMARY_NAME, read_run_config
 
 if TYPE_CHECKING:
     import torch
@@ -164,8 +165,6 @@ class Run:
     @classmethod
     def open(cls, run_dir: str | Path) -> Run:
         """An existing run directory (one `kfdqn train` wrote)."""
-        from kfdqn.training.run import SUMMARY_NAME
-
         run_dir = Path(run_dir)
         path = run_dir / SUMMARY_NAME
         if not path.is_file():
@@ -176,21 +175,15 @@ class Run:
     @property
     def config(self) -> TrainConfig:
         """The resolved config the run trained with (its `config.toml`)."""
-        from kfdqn.training.run import CONFIG_NAME
-
-        return load_config_file(self.dir / CONFIG_NAME, base=TrainConfig())
+        return read_run_config(self.dir)
 
     def metrics(self) -> list[dict[str, Any]]:
         """One record per training episode (`metrics.jsonl`)."""
-        from kfdqn.training.run import METRICS_NAME
-
         text = (self.dir / METRICS_NAME).read_text(encoding="utf-8")
         return [json.loads(line) for line in text.splitlines() if line.strip()]
 
     def learned_rules(self) -> str | None:
         """The text of `learned.kfr` (KFDQN runs): your file with the learned values."""
-        from kfdqn.training.run import LEARNED_NAME
-
         path = self.dir / LEARNED_NAME
         return path.read_text(encoding="utf-8") if path.is_file() else None
 

@@ -98,7 +98,7 @@ def _full_disk(path, mode="wb", **_):
 
 
 def test_a_full_disk_stops_training_with_a_message(tmp_path, capsys, monkeypatch):
-    import kfdqn.training.checkpoint as checkpoint
+    import kfdqn.rundir.checkpoint as checkpoint
 
     monkeypatch.setattr(checkpoint, "atomic_open", _full_disk)
     assert main(["train", *DQN, "--episodes", "2", "--out", str(tmp_path / "r")]) == 1

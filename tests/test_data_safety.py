@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from kfdqn.cli.app import main
-from kfdqn.training.checkpoint import MAGIC, read_checkpoint_file
+from kfdqn.rundir.checkpoint import MAGIC, read_checkpoint_file
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["--set", "max_episode_steps=20", "--set", "learning_starts=30", "--quiet"]

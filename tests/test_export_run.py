@@ -15,8 +15,8 @@ import torch
 from kfdqn.cli.app import main
 from kfdqn.config import default_config
 from kfdqn.dsl import loads
-from kfdqn.export import load_run_knowledge
 from kfdqn.fuzzy import compile_knowledge
+from kfdqn.rundir.knowledge import load_run_knowledge
 from kfdqn.training.run import train
 
 RULES = Path(__file__).resolve().parent.parent / "rules" / "cartpole.kfr"
@@ -119,6 +119,7 @@ def test_a_checkpoint_in_the_middle_of_a_run(run, capfd):
 def test_training_writes_learned_kfr_at_every_checkpoint(tmp_path, monkeypatch):
     from kfdqn.export import export_text
     from kfdqn.training import loop
+    from kfdqn.training import run as training_run
 
     source = _source(tmp_path)
     run_dir = tmp_path / "run"
@@ -134,7 +135,7 @@ def test_training_writes_learned_kfr_at_every_checkpoint(tmp_path, monkeypatch):
 
         return real_run_episodes(*args, on_checkpoint=checkpoint, **kwargs)
 
-    monkeypatch.setattr(loop, "run_episodes", spy)
+    monkeypatch.setattr(training_run, "run_episodes", spy)  # the name train() calls
     train(_config(6), source, run_dir, progress=False)
     assert [episode for episode, _, _ in seen] == [3, 6]
     for _, written, exported in seen:

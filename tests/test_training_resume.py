@@ -110,7 +110,7 @@ def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch
     import torch
 
     from kfdqn.agents.dqn import DQNAgent
-    from kfdqn.training.checkpoint import load_checkpoint
+    from kfdqn.rundir.checkpoint import load_checkpoint
 
     original = DQNAgent.q_loss
     calls = {"n": 0}

@@ -55,7 +55,7 @@ def test_a_second_resume_while_one_runs_exits_2_naming_the_holder(tmp_path, caps
 _HOLD = """
 import sys
 from pathlib import Path
-from kfdqn.training.lock import run_dir_lock
+from kfdqn.rundir.lock import run_dir_lock
 with run_dir_lock(Path(sys.argv[1])):
     print("locked", flush=True)
     sys.stdin.read()

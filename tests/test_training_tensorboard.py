@@ -51,7 +51,7 @@ def test_tensorboard_logs_every_episode_and_the_rules(tmp_path, capsys):
     # firing/<rule> of the last episode: the mean firing over that episode's observations.
     buffer = policy.agent.buffer
     assert buffer.size == 0  # eval loads no buffer; read the training one from the checkpoint
-    from kfdqn.training.checkpoint import read_checkpoint_file
+    from kfdqn.rundir.checkpoint import read_checkpoint_file
 
     state = read_checkpoint_file(out / "checkpoints" / "last.pt")["agent"]["buffer"]
     last = records[-1]["length"]

@@ -10,12 +10,13 @@ from typing import Any
 import numpy as np
 
 from kfdqn.bench.plan import RunJob
-from kfdqn.bench.worker import METRICS_FILE, SUMMARY_FILE, TEST_FILE, read_json
+from kfdqn.bench.worker import read_json
 from kfdqn.errors import KfdqnError
 from kfdqn.metrics.episodes import success_rate_per_block
 from kfdqn.metrics.log import has_success_signal, load_metrics
 from kfdqn.metrics.presets import MetricSpec
 from kfdqn.metrics.summary import evaluation_figures, over_seeds, training_figures
+from kfdqn.rundir import METRICS_NAME, SUMMARY_NAME, TEST_NAME
 
 
 @dataclass
@@ -61,20 +62,20 @@ def collect_run(job: RunJob, spec: MetricSpec, error: str | None = None) -> RunR
 
 def _collect_run(job: RunJob, spec: MetricSpec, error: str | None) -> RunRecord:
     run_dir = Path(job.run_dir)
-    if not (run_dir / SUMMARY_FILE).exists():
+    if not (run_dir / SUMMARY_NAME).exists():
         return RunRecord(job, "failed" if error else "unfinished", error=error)
-    log = load_metrics(run_dir / METRICS_FILE)
+    log = load_metrics(run_dir / METRICS_NAME)
     figures = training_figures(log, spec)
     episodes: list[dict[str, Any]] = []
-    if (run_dir / TEST_FILE).exists():
-        result = read_json(run_dir / TEST_FILE).get("result", {})
+    if (run_dir / TEST_NAME).exists():
+        result = read_json(run_dir / TEST_NAME).get("result", {})
         episodes = episodes_of_test(result)
         if episodes:
             figures.update(evaluation_figures(episodes, spec))
             if "test_success_rate" not in figures and result.get("success_rate") is not None:
                 # evaluate() knew success per episode but did not list it
                 figures["test_success_rate"] = float(result["success_rate"])
-    status = "done" if (run_dir / TEST_FILE).exists() else ("failed" if error else "unfinished")
+    status = "done" if (run_dir / TEST_NAME).exists() else ("failed" if error else "unfinished")
     blocks = None
     if log and (has_success_signal(log) or spec.success_return is not None):
         blocks = success_rate_per_block(log, spec.window, spec.success_return)

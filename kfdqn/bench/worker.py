@@ -14,20 +14,27 @@ one that was killed before its first checkpoint.
 
 from __future__ import annotations
 
+import functools
 import json
 import shutil
 import time
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from kfdqn.atomic import atomic_write_json, atomic_write_text
 from kfdqn.bench.plan import KNOWLEDGE, RunJob
 from kfdqn.config import TrainConfig, default_config, merge_config, parse_set_options
+from kfdqn.dsl import load_file
+from kfdqn.dsl.binding import spaces_of
+from kfdqn.envs.lookup import make_env
 from kfdqn.errors import UsageError
-
-SUMMARY_FILE = "summary.json"
-TEST_FILE = "test.json"
-METRICS_FILE = "metrics.jsonl"
+from kfdqn.fuzzy import compile_knowledge
+from kfdqn.fuzzy.play import play_episodes
+from kfdqn.rundir import CHECKPOINT_DIR, METRICS_NAME, SUMMARY_NAME, TEST_NAME, is_run_dir
+from kfdqn.training.evaluate import evaluate
+from kfdqn.training.run import train
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -44,8 +51,8 @@ def read_json(path: Path) -> Any:
 def run_state(job: RunJob) -> str:
     """"done" (trained and tested), "tested-missing" (trained), "partial" or "new"."""
     run_dir = Path(job.run_dir)
-    if (run_dir / SUMMARY_FILE).exists():
-        return "done" if (run_dir / TEST_FILE).exists() else "tested-missing"
+    if (run_dir / SUMMARY_NAME).exists():
+        return "done" if (run_dir / TEST_NAME).exists() else "tested-missing"
     return "partial" if run_dir.exists() else "new"
 
 
@@ -100,8 +107,6 @@ def execute_job(job: RunJob, train_fn=None, evaluate_fn=None) -> dict[str, Any]:
 
 
 def _one_torch_thread() -> None:
-    import torch
-
     torch.set_num_threads(1)
 
 
@@ -109,38 +114,29 @@ def _execute_training(job: RunJob, run_dir: Path, train_fn, evaluate_fn) -> None
     if train_fn is None or evaluate_fn is None:
         _one_torch_thread()
     if train_fn is None:
-        from kfdqn.training.run import train as train_fn
+        train_fn = train
     if evaluate_fn is None:
-        import functools
-
-        from kfdqn.training.evaluate import evaluate
-
         # The run's env is the bench's own --env, typed by the user (the job identity
         # check keeps another bench's run dir out), so its code may be imported.
         evaluate_fn = functools.partial(evaluate, allow_import=True)
 
-    if not (run_dir / SUMMARY_FILE).exists():
+    if not (run_dir / SUMMARY_NAME).exists():
         config = build_config(job)
         rules = Path(job.rules_path) if job.rules_path else None
-        checkpoints = run_dir / "checkpoints"
-        resume = ((run_dir / "config.toml").is_file() and checkpoints.is_dir()
+        checkpoints = run_dir / CHECKPOINT_DIR
+        resume = (is_run_dir(run_dir) and checkpoints.is_dir()
                   and any(checkpoints.iterdir()))
         if not resume and run_dir.exists():
             # Killed before its first checkpoint: nothing to resume, start clean (the
             # run dir is ours, under OUT/runs/).
             shutil.rmtree(run_dir)
         train_fn(config, rules, run_dir, resume=resume, progress=False)
-    if not (run_dir / TEST_FILE).exists():
+    if not (run_dir / TEST_NAME).exists():
         result = evaluate_fn(run_dir, job.test_episodes, job.test_seed)
-        write_json_atomic(run_dir / TEST_FILE, {"seed": job.test_seed, "result": result})
+        write_json_atomic(run_dir / TEST_NAME, {"seed": job.test_seed, "result": result})
 
 
 def _load_knowledge(job: RunJob):
-    from kfdqn.dsl import load_file
-    from kfdqn.dsl.binding import spaces_of
-    from kfdqn.envs.lookup import make_env
-    from kfdqn.fuzzy import compile_knowledge
-
     env = make_env(job.env_id)
     try:
         spaces = spaces_of(env)
@@ -162,11 +158,9 @@ def _execute_knowledge(job: RunJob, run_dir: Path) -> None:
     """The rules alone, acting greedily: the 'training' log is `episodes` episodes of
     play (nothing learns), the test is `test_episodes` more on the unseen seed."""
     _one_torch_thread()
-    from kfdqn.fuzzy.play import play_episodes
-
     knowledge = None
     run_dir.mkdir(parents=True, exist_ok=True)
-    if not (run_dir / SUMMARY_FILE).exists():
+    if not (run_dir / SUMMARY_NAME).exists():
         episodes = job.episodes or default_config(job.env_id).episodes
         knowledge = _load_knowledge(job)
         started = time.perf_counter()
@@ -174,17 +168,17 @@ def _execute_knowledge(job: RunJob, run_dir: Path) -> None:
                                job.seed * KNOWLEDGE_SEED_BLOCK)
         seconds = time.perf_counter() - started
         records = _as_metrics_records(played, seconds)
-        _write_lines_atomic(run_dir / METRICS_FILE, records)
-        write_json_atomic(run_dir / SUMMARY_FILE, {
+        _write_lines_atomic(run_dir / METRICS_NAME, records)
+        write_json_atomic(run_dir / SUMMARY_NAME, {
             "algo": KNOWLEDGE, "env_id": job.env_id, "seed": job.seed,
             "episodes": len(records), "wall_time": seconds,
             "env_steps": records[-1]["env_steps"] if records else 0,
         })
-    if not (run_dir / TEST_FILE).exists():
+    if not (run_dir / TEST_NAME).exists():
         knowledge = knowledge or _load_knowledge(job)
         played = play_episodes(knowledge, job.env_id, job.test_episodes,
                                job.test_seed * KNOWLEDGE_SEED_BLOCK)
-        write_json_atomic(run_dir / TEST_FILE, {
+        write_json_atomic(run_dir / TEST_NAME, {
             "seed": job.test_seed * KNOWLEDGE_SEED_BLOCK, "result": {"episodes": played}})
 
 

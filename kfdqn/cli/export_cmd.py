@@ -61,11 +61,11 @@ def register(app: typer.Typer) -> None:
         each learned consequent as `ACTION IS NEAREST_TERM @ VALUE`, learned membership
         sets marked `learned`; comments and layout kept. The result must lint clean and
         read back to the learned values, or nothing is written."""
-        from kfdqn.export import export_text, load_run_knowledge
+        from kfdqn.export import export_text
         from kfdqn.export.diff import diff_trees, render_text
         from kfdqn.export.files import write_atomic
-        from kfdqn.export.run_dir import read_text_exact
-        from kfdqn.training.run import LEARNED_NAME
+        from kfdqn.rundir import LEARNED_NAME
+        from kfdqn.rundir.knowledge import load_run_knowledge, read_text_exact
 
         if onnx is not None:
             _export_onnx(run_dir, onnx, policy, checkpoint, out, in_place, diff)

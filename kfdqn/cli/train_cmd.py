@@ -8,9 +8,10 @@ from typing import Annotated
 
 import typer
 
-from kfdqn.config import MAX_SEED
+from kfdqn.config import MAX_SEED, merge_config, parse_set_options, read_toml
 from kfdqn.config.algorithms import ALGORITHMS, DEFAULT_ALGORITHM, choices_text, needs_rules
 from kfdqn.errors import UsageError
+from kfdqn.rundir import CONFIG_NAME, METRICS_NAME, read_run_config
 
 
 def register(app: typer.Typer) -> None:
@@ -49,12 +50,6 @@ def register(app: typer.Typer) -> None:
         Config: the env's paper defaults, then --config, then --set, then --episodes /
         --seed. The run directory gets config.toml, rules.kfr, metrics.jsonl,
         checkpoints/ and summary.json."""
-        from kfdqn.config import (
-            TrainConfig,
-            merge_config,
-            parse_set_options,
-            read_toml,
-        )
         from kfdqn.envs.trust import check_file_env
         from kfdqn.fuzzy.loading import rule_file_env
         from kfdqn.training.run import default_run_dir
@@ -65,12 +60,7 @@ def register(app: typer.Typer) -> None:
             if set_values or config_file is not None:
                 raise UsageError("--resume continues a run with its saved config",
                                  hint="drop --set/--config (only --episodes may change)")
-            from kfdqn.config import load_config_file
-            from kfdqn.training.run import CONFIG_NAME
-
-            if not (out / CONFIG_NAME).is_file():
-                raise UsageError(f"{out} is not a run directory (no {CONFIG_NAME})")
-            base = load_config_file(out / CONFIG_NAME, base=TrainConfig())
+            base = read_run_config(out)
             check_file_env(base.env_id, str(out / CONFIG_NAME), allow_import)
             if episodes is not None:
                 base.episodes = episodes
@@ -148,7 +138,6 @@ def _report_outcome(summary: dict, run_dir: Path) -> None:
 
     from kfdqn.envs.trust import names_code
     from kfdqn.training.outcome import next_commands, outcome_lines
-    from kfdqn.training.run import METRICS_NAME
 
     try:
         text = (run_dir / METRICS_NAME).read_text(encoding="utf-8")

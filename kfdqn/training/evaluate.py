@@ -19,9 +19,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
+from kfdqn.agents import build_agent
+from kfdqn.config import MAX_SEED
 from kfdqn.config.algorithms import ALGORITHMS, needs_rules
+from kfdqn.envs.lookup import make_env
+from kfdqn.envs.trust import check_file_env
 from kfdqn.errors import UsageError
+from kfdqn.rundir import CHECKPOINT_DIR, CONFIG_NAME, RULES_NAME, read_run_config
+from kfdqn.rundir.checkpoint import CheckpointError, load_checkpoint
+from kfdqn.training.loop import success_of
+from kfdqn.training.run import compile_rules, env_spaces, load_rules, obs_bounds
 
 POLICIES = ("agent", "q", "knowledge", "rules")
 
@@ -30,28 +39,8 @@ def load_agent(run_dir: Path, allow_import: bool = False):
     """(config, agent) of a run directory, with the last checkpoint loaded. The env its
     config.toml names may be code (module:Name) only with `allow_import`: a run
     directory is a file someone may have sent (kfdqn.envs.trust)."""
-    import torch
-
-    from kfdqn.agents import build_agent
-    from kfdqn.config import TrainConfig, load_config_file
-    from kfdqn.envs.lookup import make_env
-    from kfdqn.envs.trust import check_file_env
-    from kfdqn.training.checkpoint import CheckpointError, load_checkpoint
-    from kfdqn.training.run import (
-        CHECKPOINT_DIR,
-        CONFIG_NAME,
-        RULES_NAME,
-        compile_rules,
-        env_spaces,
-        load_rules,
-        obs_bounds,
-    )
-
     run_dir = Path(run_dir)
-    if not (run_dir / CONFIG_NAME).is_file():
-        raise UsageError(f"{run_dir} is not a run directory (no {CONFIG_NAME})",
-                         hint="pass the --out directory of a `kfdqn train` run")
-    config = load_config_file(run_dir / CONFIG_NAME, base=TrainConfig())
+    config = read_run_config(run_dir, hint="pass the --out directory of a `kfdqn train` run")
     check_file_env(config.env_id, str(run_dir / CONFIG_NAME), allow_import)
     env = make_env(config.env_id)
     obs_dim, n_actions = env_spaces(env)
@@ -78,9 +67,6 @@ def evaluate(run_dir: Path, episodes: int | None = None, seed: int | None = None
              policy: str = "agent", allow_import: bool = False) -> dict[str, Any]:
     """Run `episodes` greedy test episodes; return success rate, mean/std/min/max of
     the return and the per-episode returns."""
-    from kfdqn.envs.lookup import make_env
-    from kfdqn.training.loop import success_of
-
     if policy not in POLICIES:
         raise UsageError(f"unknown policy {policy!r}", hint=f"one of {', '.join(POLICIES)}")
     config, agent = load_agent(run_dir, allow_import)
@@ -92,8 +78,6 @@ def evaluate(run_dir: Path, episodes: int | None = None, seed: int | None = None
     if episodes < 1:
         raise UsageError("--episodes must be at least 1")
     seed = config.eval_seed if seed is None else seed
-    from kfdqn.config import MAX_SEED
-
     if not 0 <= seed <= MAX_SEED:
         # eval_seed comes from the run's config.toml, which may have been edited.
         raise UsageError(f"test seed {seed} is outside 0…{MAX_SEED}",

@@ -18,6 +18,7 @@ import numpy as np
 
 from kfdqn.agents.base import Agent
 from kfdqn.config import TrainConfig
+from kfdqn.envs.success import episode_success
 from kfdqn.errors import TrainingDiverged
 
 
@@ -30,8 +31,6 @@ def success_of(env_id: str, terminated: bool, truncated: bool, info: dict,
                episode_return: float | None = None) -> bool | None:
     """An episode's success, as play and the bench count it too
     (kfdqn.envs.success.episode_success)."""
-    from kfdqn.envs.success import episode_success
-
     return episode_success(env_id, terminated, truncated, info, episode_return)
 
 

@@ -1,8 +1,9 @@
 """`train(config, rules_path, out_dir)`: one training run into one run directory.
 
-Run directory layout (README.md, "Training"): `config.toml` (the resolved config), `rules.kfr` (the
-exact bytes of the rule file used, KFDQN only), `metrics.jsonl`, `checkpoints/last.pt`,
-`summary.json`, and `learned.kfr` (KFDQN; see `write_learned_rules`).
+The run directory's layout is kfdqn.rundir's: `config.toml` (the resolved config),
+`rules.kfr` (the exact bytes of the rule file used, KFDQN only), `metrics.jsonl`,
+`checkpoints/last.pt`, `summary.json`, and `learned.kfr` (KFDQN; see
+`write_learned_rules`).
 
 Everything that can be wrong with the input is checked before the first episode: the
 env is built (unknown ids get close names), its spaces must be Discrete actions and a
@@ -13,32 +14,42 @@ torch to one thread and keeps no global state besides torch's RNG).
 
 from __future__ import annotations
 
+import hashlib
 import json
+from contextlib import nullcontext
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import gymnasium
 import numpy as np
+import torch
 
+from kfdqn.agents import build_agent
 from kfdqn.atomic import atomic_write_bytes, atomic_write_text
-from kfdqn.config import TrainConfig, dumps_toml, load_config_file
+from kfdqn.config import TrainConfig, dumps_toml
 from kfdqn.config.algorithms import needs_rules
+from kfdqn.dsl import load_file
+from kfdqn.dsl.binding import spaces_of
+from kfdqn.envs.lookup import make_env
 from kfdqn.errors import ConfigError, KfdqnError, UsageError
-from kfdqn.training.checkpoint import (
+from kfdqn.export import ExportResult, diff_trees, export_text
+from kfdqn.fuzzy import compile_knowledge
+from kfdqn.rundir import (
+    CHECKPOINT_DIR,
     CHECKPOINT_NAME,
-    CheckpointError,
-    load_checkpoint,
-    save_checkpoint,
+    CONFIG_NAME,
+    LEARNED_NAME,
+    LOCK_NAME,
+    METRICS_NAME,
+    RULES_NAME,
+    SUMMARY_NAME,
+    read_run_config,
 )
-
-if TYPE_CHECKING:  # the exporter pulls in torch; import it where it runs
-    from kfdqn.export import ExportResult
-
-CONFIG_NAME = "config.toml"
-RULES_NAME = "rules.kfr"
-METRICS_NAME = "metrics.jsonl"
-SUMMARY_NAME = "summary.json"
-LEARNED_NAME = "learned.kfr"
-CHECKPOINT_DIR = "checkpoints"
+from kfdqn.rundir.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from kfdqn.rundir.lock import run_dir_lock
+from kfdqn.training.loop import DivergedAt, run_episodes
+from kfdqn.training.progress import TrainingProgress
+from kfdqn.training.tensorboard import TensorBoardLog, require_tensorboard
 
 
 class RunDirExistsError(UsageError):
@@ -48,8 +59,6 @@ class RunDirExistsError(UsageError):
 def env_spaces(env) -> tuple[int, int]:
     """(obs_dim, n_actions) of an env with a Discrete action space and a 1-D Box
     observation; anything else is a ConfigError."""
-    import gymnasium
-
     action_space, obs_space = env.action_space, env.observation_space
     if not isinstance(action_space, gymnasium.spaces.Discrete):
         raise ConfigError(
@@ -72,15 +81,10 @@ def obs_bounds(env) -> tuple[np.ndarray, np.ndarray]:
 def load_rules(rules_path: Path, env):
     """Check the rule file against the env's spaces (raises DiagnosticsError with the
     diagnostics before any training) and compile it."""
-    from kfdqn.dsl import load_file
-    from kfdqn.dsl.binding import spaces_of
-
     return load_file(Path(rules_path), spaces_of(env))
 
 
 def compile_rules(tree, n_actions: int, obs_dim: int, config: TrainConfig):
-    from kfdqn.fuzzy import compile_knowledge
-
     return compile_knowledge(tree, n_actions=n_actions, obs_dim=obs_dim,
                              learn_memberships=config.learn_memberships)
 
@@ -89,8 +93,6 @@ def write_learned_rules(run_dir: Path, agent, rules_text: str) -> ExportResult:
     """Write the guiding knowledge's learned values into the run's rule text, saved as
     `learned.kfr` (comments and layout kept: `kfdqn.export.export_text`). Returns the
     `ExportResult`, whose two parsed trees say what changed."""
-    from kfdqn.export import export_text
-
     result = export_text(rules_text, agent.guide, RULES_NAME)
     atomic_write_text(Path(run_dir) / LEARNED_NAME, result.text)
     return result
@@ -99,8 +101,6 @@ def write_learned_rules(run_dir: Path, agent, rules_text: str) -> ExportResult:
 def actions_unfavoured(exported: ExportResult) -> list[str]:
     """The actions some written rule preferred that no learned rule prefers any more:
     the signature of the knowledge update drifting towards one action."""
-    from kfdqn.export import diff_trees
-
     return diff_trees(exported.source_tree, exported.tree).actions_unfavoured
 
 
@@ -171,18 +171,14 @@ def train(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: b
     extended), and `metrics.jsonl` is cut back to the checkpoint's episode first: the
     result is the same file an uninterrupted run writes.
 
-    The run directory is locked for the whole run (kfdqn.training.lock): a second
+    The run directory is locked for the whole run (kfdqn.rundir.lock): a second
     process on the same directory stops at once with RunDirLockedError (exit 2) naming
     the holder's pid, instead of both writing into it.
 
     `tensorboard=True` also logs every episode to RUN_DIR/tensorboard
     (kfdqn.training.tensorboard); a missing tensorboard package is refused before
     anything is written."""
-    from kfdqn.training.lock import run_dir_lock
-
     if tensorboard:
-        from kfdqn.training.tensorboard import require_tensorboard
-
         require_tensorboard()
 
     out_dir = Path(out_dir)
@@ -207,17 +203,9 @@ def train(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: b
 
 def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: bool,
                   progress: bool, tensorboard: bool = False) -> dict[str, Any]:
-    import torch
-
-    from kfdqn.agents import build_agent
-    from kfdqn.envs.lookup import make_env
-    from kfdqn.training.lock import LOCK_NAME
-    from kfdqn.training.loop import DivergedAt, run_episodes
-    from kfdqn.training.progress import TrainingProgress
-
     run_rules = out_dir / RULES_NAME
     if resume:
-        saved = load_config_file(out_dir / CONFIG_NAME, base=TrainConfig())
+        saved = read_run_config(out_dir)
         saved.episodes = config.episodes
         config = saved
         rules_path = run_rules if run_rules.is_file() else None
@@ -355,17 +343,11 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
 def _tensorboard_log(enabled: bool, out_dir: Path, agent, start_episode: int):
     """The run's TensorBoard log, or a context that yields None when it is off."""
     if not enabled:
-        from contextlib import nullcontext
-
         return nullcontext(None)
-    from kfdqn.training.tensorboard import TensorBoardLog
-
     return TensorBoardLog(out_dir, agent, start_episode)
 
 
 def _sha256(data: bytes) -> str:
-    import hashlib
-
     return hashlib.sha256(data).hexdigest()
 
 

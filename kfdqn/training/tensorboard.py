@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 from kfdqn.errors import ConfigError
+from kfdqn.rundir import TENSORBOARD_DIR
 
-LOG_DIR_NAME = "tensorboard"
 MAX_RULE_SCALARS = 64
 """Up to this many rules, each rule gets scalars of its own; a bigger rule base would
 make thousands of charts, and gets histograms."""
@@ -64,7 +64,7 @@ class TensorBoardLog:
         from torch.utils.tensorboard import SummaryWriter
 
         self.agent = agent
-        self.log_dir = Path(run_dir) / LOG_DIR_NAME
+        self.log_dir = Path(run_dir) / TENSORBOARD_DIR
         self.writer = SummaryWriter(str(self.log_dir),
                                     purge_step=start_episode if start_episode else None)
         self.knowledge = getattr(agent, "guide", None)

@@ -30,8 +30,8 @@ import torch
 
 from kfdqn.atomic import atomic_open
 from kfdqn.errors import KfdqnError
+from kfdqn.rundir import CHECKPOINT_NAME
 
-CHECKPOINT_NAME = "last.pt"
 FORMAT_VERSION = 2
 MAGIC = b"kfdqn-checkpoint 2\n"
 _DIGEST_PREFIX = b"sha256 "

@@ -18,8 +18,7 @@ from contextlib import contextmanager, suppress
 from pathlib import Path
 
 from kfdqn.errors import UsageError
-
-LOCK_NAME = ".kfdqn.lock"
+from kfdqn.rundir import LOCK_NAME
 
 
 class RunDirLockedError(UsageError):

@@ -1,13 +1,27 @@
 """Read what a training run learned: the guiding knowledge module in a checkpoint,
-rebuilt on the exact rule text the run used (`RUN_DIR/rules.kfr`)."""
+rebuilt on the exact rule text the run used (`RUN_DIR/rules.kfr`). `kfdqn export`
+hands it, with that text, to kfdqn.export (text + knowledge → text)."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from kfdqn.errors import KfdqnError, UnreadableFileError, UsageError
+from kfdqn.config.algorithms import needs_rules
+from kfdqn.dsl import loads
+from kfdqn.dsl.source import strip_bom
+from kfdqn.errors import KfdqnError, UnreadableFileError
+from kfdqn.fuzzy import compile_knowledge
+from kfdqn.rundir import (
+    CHECKPOINT_NAME,
+    RULES_NAME,
+    SUMMARY_NAME,
+    checkpoint_file,
+    read_run_config,
+)
+from kfdqn.rundir.checkpoint import read_checkpoint_file
 
 if TYPE_CHECKING:
     from kfdqn.fuzzy.module import FuzzyKnowledge
@@ -44,23 +58,19 @@ def read_text_exact(path: Path) -> str:
 
 
 def _load_payload(path: Path) -> dict[str, Any]:
-    from kfdqn.training.checkpoint import read_checkpoint_file
-
     if not path.is_file():
         raise UnreadableFileError(
             f"no checkpoint at {path}",
             hint="the run writes checkpoints/last.pt after its first checkpoint_every episodes",
         )
-    return read_checkpoint_file(path)  # its digest checked (kfdqn.training.checkpoint)
+    return read_checkpoint_file(path)  # its digest checked (kfdqn.rundir.checkpoint)
 
 
 def recorded_source(run_dir: Path, payload: dict[str, Any]) -> Path | None:
     """The rule file a run was started from, as the run recorded it: `rules_source` in
     the checkpoint (there mid-run), else `rules_path` in summary.json."""
-    import json
-
     source = payload.get("rules_source")
-    summary = run_dir / "summary.json"
+    summary = run_dir / SUMMARY_NAME
     if not source and summary.is_file():
         try:
             source = json.loads(summary.read_text(encoding="utf-8")).get("rules_path")
@@ -72,26 +82,16 @@ def recorded_source(run_dir: Path, payload: dict[str, Any]) -> Path | None:
 def load_run_knowledge(run_dir: Path, checkpoint: Path | None = None) -> RunKnowledge:
     """The guiding knowledge of the run in `run_dir`, from `checkpoint` (a checkpoint
     file or a directory holding `last.pt`; default `RUN_DIR/checkpoints/last.pt`)."""
-    from kfdqn.config import TrainConfig, load_config_file
-    from kfdqn.dsl import loads
-    from kfdqn.dsl.source import strip_bom
-    from kfdqn.fuzzy import compile_knowledge
-    from kfdqn.training.checkpoint import CHECKPOINT_NAME
-    from kfdqn.training.run import CHECKPOINT_DIR, CONFIG_NAME, RULES_NAME
-
     run_dir = Path(run_dir)
-    if not (run_dir / CONFIG_NAME).is_file():
-        raise UsageError(f"{run_dir} is not a run directory (no {CONFIG_NAME})",
-                         hint="pass the directory `kfdqn train` printed")
-    config = load_config_file(run_dir / CONFIG_NAME, base=TrainConfig())
-    if config.algo != "kfdqn":
+    config = read_run_config(run_dir, hint="pass the directory `kfdqn train` printed")
+    if not needs_rules(config.algo):
         raise KfdqnError(f"{run_dir} trained {config.algo}, which has no knowledge to export",
                          hint="export a run trained with --algo kfdqn")
     rules_path = run_dir / RULES_NAME
     rules_text = read_text_exact(rules_path)
 
     if checkpoint is None:
-        checkpoint = run_dir / CHECKPOINT_DIR / CHECKPOINT_NAME
+        checkpoint = checkpoint_file(run_dir)
     elif Path(checkpoint).is_dir():
         checkpoint = Path(checkpoint) / CHECKPOINT_NAME
     checkpoint = Path(checkpoint)

@@ -1,0 +1,60 @@
+"""The run directory: what one training run writes, and where.
+
+    RUN_DIR/
+      config.toml        the resolved config (kfdqn.config), read back by --resume and eval
+      rules.kfr          the exact bytes of the rule file trained on (runs with rules)
+      metrics.jsonl      one JSON record per training episode
+      checkpoints/last.pt  everything a resumed run needs (kfdqn.rundir.checkpoint)
+      summary.json       the finished run's figures
+      learned.kfr        the rule file with the learned values (runs with rules)
+      tensorboard/       with --tensorboard
+      test.json          a bench run's test episodes (kfdqn bench only)
+      .kfdqn.lock        held while a process trains here (kfdqn.rundir.lock)
+
+This room is the one place that knows the layout: training writes it, `kfdqn eval`,
+`kfdqn export`, the Python API and the bench read it through these names.
+`kfdqn.rundir.checkpoint` reads and writes the checkpoint file, `kfdqn.rundir.lock` locks
+the directory, `kfdqn.rundir.knowledge` rebuilds a run's learned rules module.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from kfdqn.config import TrainConfig, load_config_file
+from kfdqn.errors import UsageError
+
+CONFIG_NAME = "config.toml"
+RULES_NAME = "rules.kfr"
+METRICS_NAME = "metrics.jsonl"
+SUMMARY_NAME = "summary.json"
+LEARNED_NAME = "learned.kfr"
+CHECKPOINT_DIR = "checkpoints"
+CHECKPOINT_NAME = "last.pt"
+TENSORBOARD_DIR = "tensorboard"
+TEST_NAME = "test.json"
+LOCK_NAME = ".kfdqn.lock"
+
+
+def is_run_dir(run_dir: Path) -> bool:
+    """Whether `run_dir` holds a run (its config.toml is what every reader needs)."""
+    return (Path(run_dir) / CONFIG_NAME).is_file()
+
+
+def require_run_dir(run_dir: Path, hint: str | None = None) -> Path:
+    """`run_dir` as a Path, or a UsageError saying it holds no run."""
+    run_dir = Path(run_dir)
+    if not is_run_dir(run_dir):
+        raise UsageError(f"{run_dir} is not a run directory (no {CONFIG_NAME})", hint=hint)
+    return run_dir
+
+
+def read_run_config(run_dir: Path, hint: str | None = None) -> TrainConfig:
+    """The config the run in `run_dir` trained with (its config.toml, over the
+    dataclass defaults: the file holds every key); a UsageError when it holds no run."""
+    return load_config_file(require_run_dir(run_dir, hint) / CONFIG_NAME, base=TrainConfig())
+
+
+def checkpoint_file(run_dir: Path) -> Path:
+    """`RUN_DIR/checkpoints/last.pt`."""
+    return Path(run_dir) / CHECKPOINT_DIR / CHECKPOINT_NAME
