@@ -52,10 +52,10 @@ class DistillSettings:
     min_agreement: float = 0.5
     """A new rule favours only an action the agent takes in this share of the states
     where the rule fires (firing-weighted)."""
-    gather_episodes: int = 10
+    gather_episodes: int = 30
     dagger_rounds: int = 2
     dagger_episodes: int = 5
-    heldout_episodes: int = 5
+    heldout_episodes: int = 10
     episodes: int = 10
     """Greedy roll-outs per policy for the returns."""
     seed: int = 0
