@@ -56,7 +56,7 @@ def load_agent(run_dir: Path, allow_import: bool = False):
     payload = load_checkpoint(run_dir / CHECKPOINT_DIR)
     try:
         agent.load_acting_state(payload["agent"])
-    except (KeyError, RuntimeError) as error:
+    except (KeyError, ValueError, RuntimeError) as error:
         raise CheckpointError(f"the checkpoint in {run_dir} does not fit its config: {error}",
                               hint="the run directory was edited or written by another "
                                    "kfdqn version") from None
