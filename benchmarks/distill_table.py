@@ -54,6 +54,7 @@ def _seed_row(directory: Path, mode: str) -> dict[str, Any] | None:
         "distilled_success": played["summary"]["success_rate"] if played else None,
         "written_success": (returns["written"] or {}).get("success_rate"),
         "seconds": report["seconds"],
+        "cpu_seconds": report.get("cpu_seconds"),
         "lint_clean": lint[-1] == "exit 0",
         "fmt_round_trip": fmt_same,
         "diff_summary": diff[-1] if diff else "",

@@ -117,7 +117,7 @@ def test_same_seed_same_file_and_report(runs, capfd, tmp_path):
                                      "--json", *SMALL)
         assert code == 0, err
         report = json.loads(stdout)
-        for key in ("seconds", "out"):
+        for key in ("seconds", "cpu_seconds", "out"):
             report.pop(key)
         reports.append(report)
         texts.append(out.read_bytes())

@@ -88,25 +88,31 @@ def _accuracy(num_NA: np.ndarray, labels_N: np.ndarray) -> float:
     return float((np.argmax(num_NA, axis=1) == labels_N).mean())
 
 
-def _predictions(num_NA: np.ndarray, f_NC: np.ndarray, favour: Favour) -> np.ndarray:
-    """argmax_a of num + f·θ for every candidate column of `f_NC`, [N, C]."""
+def _accuracies(num_NA: np.ndarray, f_NC: np.ndarray, favour: Favour,
+                labels_N: np.ndarray) -> np.ndarray:
+    """[C]: the share of states where argmax_a (num + f·θ) is the label, per candidate
+    column of `f_NC`."""
     a = favour.action_index
     others = np.delete(favour.theta_A, a)
-    if others.size and np.all(others == others[0]):
+    bump = favour.theta_A[a] - (others[0] if others.size else 0.0)
+    if others.size and np.all(others == others[0]) and bump > 0:
         # θ is the default everywhere but on `a`: adding the default to every action
-        # ranks nothing differently, so only `a`'s score moves, by f·(θ_a − default).
-        bump = favour.theta_A[a] - others[0]
+        # ranks nothing differently, so only `a`'s score moves, by f·bump, and `a` wins
+        # where f passes a threshold per state (ties go to the lowest index, as
+        # torch.argmax does: strictly past it when the best other action comes first).
         rest = np.delete(num_NA, a, axis=1)
-        best_rest = rest.max(axis=1)
         where_rest = np.argmax(rest, axis=1)
         where_rest = where_rest + (where_rest >= a)  # back to action indices
-        score_NC = num_NA[:, a, None] + f_NC * bump
-        # ties go to the lowest index, as torch.argmax does
-        wins = np.where((where_rest < a)[:, None], score_NC > best_rest[:, None],
-                        score_NC >= best_rest[:, None])
-        return np.where(wins, a, where_rest[:, None])
+        threshold_N = (rest.max(axis=1) - num_NA[:, a]) / bump
+        threshold_N = np.where(where_rest < a, threshold_N, np.nextafter(threshold_N, -np.inf))
+        wins_NC = f_NC > threshold_N[:, None]
+        right_before = labels_N == where_rest
+        gained = (labels_N == a) & ~right_before
+        correct = right_before.sum() + np.count_nonzero(wins_NC[gained], axis=0) \
+            - np.count_nonzero(wins_NC[right_before], axis=0)
+        return correct / len(labels_N)
     trial_NCA = num_NA[:, None, :] + f_NC[:, :, None] * favour.theta_A[None, None, :]
-    return np.argmax(trial_NCA, axis=2)
+    return (np.argmax(trial_NCA, axis=2) == labels_N[:, None]).mean(axis=0)
 
 
 def _best_addition(num_NA: np.ndarray, firing_NC: np.ndarray, labels_N: np.ndarray,
@@ -121,8 +127,7 @@ def _best_addition(num_NA: np.ndarray, firing_NC: np.ndarray, labels_N: np.ndarr
         columns = np.flatnonzero(mask_C)
         for start in range(0, len(columns), chunk):
             part = columns[start:start + chunk]
-            acc_C = (_predictions(num_NA, firing_NC[:, part], favour)
-                     == labels_N[:, None]).mean(axis=0)
+            acc_C = _accuracies(num_NA, firing_NC[:, part], favour, labels_N)
             top = int(np.argmax(acc_C))
             if best is None or acc_C[top] > best[0] or (
                     acc_C[top] == best[0] and (int(part[top]), fi) < (best[1], best[2])):

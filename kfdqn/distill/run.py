@@ -246,7 +246,7 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
     from kfdqn.dsl.diagnostics import has_errors, summary
     from kfdqn.dsl.source import strip_bom
 
-    started = time.perf_counter()
+    started, started_cpu = time.perf_counter(), time.process_time()
     if settings.max_rules < 1 or settings.states < 100 or settings.max_length < 1:
         raise UsageError("--max-rules must be >= 1, --states >= 100, --max-length >= 1")
     run_dir = Path(run_dir)
@@ -456,5 +456,6 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
                      for k, v in asdict(settings).items()},
         "lint_warnings": notes,
         "seconds": time.perf_counter() - started,
+        "cpu_seconds": time.process_time() - started_cpu,
     }
     return DistillResult(text, vocab.user_file, report, notes)
