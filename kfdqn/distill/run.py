@@ -33,6 +33,8 @@ from kfdqn.errors import DiagnosticsError, KfdqnError, UsageError
 
 NO_RULES_CODE = "KFR120"
 """Lint's error for a file without rules, which a vocabulary may be."""
+UNFAVOURED_CODE = "KFR208"
+"""Lint's warning for an action no rule favours."""
 
 
 @dataclass
@@ -403,9 +405,27 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
         block.append("# No rule over this file's inputs and sets raised the fidelity by "
                      f"{100 * settings.min_gain:g} % or more"
                      + ("." if settings.new_inputs else "; --new-inputs may find some."))
-    text = render(vocab.text, vocab.tree, flags, inputs, block, rules)
     filename = f"distilled from {run_dir}"
-    tree, diagnostics = parse(strip_bom(text), filename, _env_spaces(env_id))
+    spaces = _env_spaces(env_id)
+    text = render(vocab.text, vocab.tree, flags, inputs, block, rules)
+    tree, diagnostics = parse(strip_bom(text), filename, spaces)
+    # The exporter declares an env action the user's file did not (to hold its learned
+    # scores); when no rule favours it, lint's KFR208 is about the export, not a mistake
+    # in the rules, and the file says so once.
+    declared = {a.name.text for a in vocab.written.actions}
+    exported_only = sorted({a.name.text for a in vocab.tree.actions} - declared)
+    unfavoured = [d for d in diagnostics if d.code == UNFAVOURED_CODE
+                  and any(f"'{name}'" in d.message for name in exported_only)]
+    if unfavoured and len(unfavoured) == sum(d.code == UNFAVOURED_CODE for d in diagnostics):
+        index = {a.name.text: a.index for a in vocab.tree.actions}
+        shares = ", ".join(f"{n} {100 * float(np.mean(labels == index[n])):.1f} %"
+                           for n in exported_only
+                           if any(f"'{n}'" in d.message for d in unfavoured))
+        block.append(f"# kfr: allow {UNFAVOURED_CODE} -- declared by the export to hold "
+                     "learned scores, favoured by no rule; the agent's share of the states: "
+                     + shares)
+        text = render(vocab.text, vocab.tree, flags, inputs, block, rules)
+        tree, diagnostics = parse(strip_bom(text), filename, spaces)
     if tree is None or has_errors(diagnostics):
         raise DiagnosticsError(f"the distilled text does not check: {summary(diagnostics)} "
                                "(please report this as a bug, with the run directory)",
