@@ -14,7 +14,8 @@
 #   benchmarks/distill.sh                              # every case, seeds 0-4
 #   CASES="CartPole-v1-partial" SEEDS="1000" OUT_ROOT=/tmp/dv RESULTS=/tmp/dv-results \
 #     benchmarks/distill.sh                            # a validation seed
-#   TRAIN_TREE=/path/to/checkout benchmarks/distill.sh # train with another checkout's code
+#   TRAIN_TREE=/path/to/checkout benchmarks/distill.sh # train and eval with another checkout's code
+#   TOOL_TREE=/path/to/checkout ...                    # distill, lint, fmt, diff, play with another's
 #
 # Distill's settings are its defaults (chosen on seed 1000, see
 # benchmarks/results/distill/README.md). Rerunning resumes: finished steps are skipped.
@@ -27,7 +28,9 @@ OUT_ROOT="${OUT_ROOT:-runs/distill}"
 RESULTS="${RESULTS:-benchmarks/results/distill}"
 TEST_EPISODES="${TEST_EPISODES:-20}"
 TRAIN_TREE="${TRAIN_TREE:-}"
+TOOL_TREE="${TOOL_TREE:-}"
 source benchmarks/_kfdqn.sh
+tool() { PYTHONPATH="$TOOL_TREE" "${KFDQN[@]}" "$@"; }
 
 rules_of() {
   case "$1" in
@@ -71,20 +74,20 @@ for case in $CASES; do
       flags=()
       [ "$mode" = new ] && flags=(--new-inputs)
       if [ ! -f "$dir/distill-$mode.json" ]; then
-        nice -n 10 "${KFDQN[@]}" distill "$dir/first" "${flags[@]}" --episodes "$TEST_EPISODES" \
+        PYTHONPATH="$TOOL_TREE" nice -n 10 "${KFDQN[@]}" distill "$dir/first" "${flags[@]}" --episodes "$TEST_EPISODES" \
           --max-rules "$(max_rules_of "$case")" \
           --out "$out" --json > "$dir/distill-$mode.json.tmp"
         mv "$dir/distill-$mode.json.tmp" "$dir/distill-$mode.json"
       fi
       # lint clean (warnings fail too), fmt round trip, what diff shows, play on the same seeds
-      { "${KFDQN[@]}" lint --strict --env-from-header "$out" 2>&1; echo "exit $?"; } \
+      { tool lint --strict --env-from-header "$out" 2>&1; echo "exit $?"; } \
         > "$dir/lint-$mode.txt" || true
       cp "$out" "$dir/fmt-$mode.kfr"
-      "${KFDQN[@]}" fmt "$dir/fmt-$mode.kfr" >/dev/null 2>&1
-      "${KFDQN[@]}" diff "$out" "$dir/fmt-$mode.kfr" --format json > "$dir/fmt-diff-$mode.json"
-      "${KFDQN[@]}" diff "$rules" "$out" > "$dir/diff-$mode.txt"
+      tool fmt "$dir/fmt-$mode.kfr" >/dev/null 2>&1
+      tool diff "$out" "$dir/fmt-$mode.kfr" --format json > "$dir/fmt-diff-$mode.json"
+      tool diff "$rules" "$out" > "$dir/diff-$mode.txt"
       first_seed="$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['return_seeds']['first'])" "$dir/distill-$mode.json")"
-      [ -f "$dir/play-$mode.json" ] || "${KFDQN[@]}" play --rules "$out" --episodes "$TEST_EPISODES" \
+      [ -f "$dir/play-$mode.json" ] || tool play --rules "$out" --episodes "$TEST_EPISODES" \
         --seed "$first_seed" --json > "$dir/play-$mode.json"
     done
     if [ "${case%%-*}" = CartPole ]; then
