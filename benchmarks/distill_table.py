@@ -22,6 +22,8 @@ import numpy as np
 from kfdqn.atomic import atomic_write_json, atomic_write_text
 
 MODES = {"plain": "file's own inputs", "new": "--new-inputs"}
+WINDOW = 10
+"""Episodes of the moving average that `_reaches` compares with a test return."""
 
 
 def _json(path: Path) -> Any:
@@ -65,12 +67,24 @@ def _second_row(directory: Path) -> dict[str, Any] | None:
     first, second = _json(directory / "eval-first.json"), _json(directory / "eval-second.json")
     if first is None or second is None:
         return None
-    episodes = sum(1 for line in (directory / "second" / "metrics.jsonl").read_text(
-        encoding="utf-8").splitlines() if line.strip())
-    first_episodes = sum(1 for line in (directory / "first" / "metrics.jsonl").read_text(
-        encoding="utf-8").splitlines() if line.strip())
-    return {"first_test": first["mean_return"], "second_test": second["mean_return"],
-            "first_episodes": first_episodes, "second_episodes": episodes}
+    curves = {}
+    for which in ("first", "second"):
+        text = (directory / which / "metrics.jsonl").read_text(encoding="utf-8")
+        curves[which] = [json.loads(line)["return"] for line in text.splitlines() if line.strip()]
+    target = first["mean_return"]
+    return {"first_test": target, "second_test": second["mean_return"],
+            "first_episodes": len(curves["first"]), "second_episodes": len(curves["second"]),
+            "first_reaches": _reaches(curves["first"], target),
+            "second_reaches": _reaches(curves["second"], target)}
+
+
+def _reaches(returns: list[float], target: float, window: int = WINDOW) -> int | None:
+    """The first episode (1-based) at which the mean training return of the last
+    `window` episodes is at least `target`; None if it never is."""
+    for end in range(window, len(returns) + 1):
+        if sum(returns[end - window:end]) / window >= target:
+            return end
+    return None
 
 
 def _median_iqr(values: list[float]) -> str:
@@ -108,8 +122,8 @@ def main() -> None:
              f"Seeds {', '.join(seeds)}; medians with the interquartile range in brackets. "
              "`benchmarks/distill.sh` made every figure; `raw.json` holds them per seed.", "",
              "| case | vocabulary | rules alone: distilled | agent | rules as written | "
-             "fidelity (held-out) | rules in file | flagged rules | distill s (max) | "
-             "lint clean, fmt round trip |",
+             "fidelity (held-out) | rules in file | flagged rules | "
+             "distill s: wall (max), CPU (max) | lint clean, fmt round trip |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for case in args.cases:
         raw["cases"][case] = {}
@@ -131,19 +145,25 @@ def main() -> None:
                 f"{_median_iqr(values('agent'))} | {_median_iqr(values('written'))} | "
                 f"{_pct(values('fidelity'))} | {_median_iqr(values('rules_total'))} | "
                 f"{statistics.median(flagged):g} (min {min(flagged)}) | "
-                f"{statistics.median(values('seconds')):.1f} ({max(values('seconds')):.1f}) | "
+                f"{statistics.median(values('seconds')):.1f} ({max(values('seconds')):.1f}), "
+                f"{statistics.median(values('cpu_seconds')):.1f} "
+                f"({max(values('cpu_seconds')):.1f}) | "
                 f"{checks} of {len(got)} |")
         seconds = {s: _second_row(args.runs / case / f"s{s}") for s in seeds}
         seconds = {s: r for s, r in seconds.items() if r is not None}
         if seconds:
             raw["cases"][case]["second_training"] = seconds
     lines += ["", "## Training again from the distilled file (`--new-inputs`)", "",
-              "| case | seed | first training: episodes, test | second (from distilled-new.kfr): "
-              "episodes, test | second ≥ first |", "|---|---|---|---|---|"]
+              "Test: `kfdqn eval RUN --episodes 20` (seed 1) of both trainings. *Reaches*: the "
+              f"first episode at which the mean training return of the last {WINDOW} episodes "
+              "is at least the first training's test return (– if never).", "",
+              "| case | seed | first: episodes, test, reaches | second (from distilled-new.kfr): "
+              "episodes, test, reaches | second's test ≥ first's |", "|---|---|---|---|---|"]
     for case, modes in raw["cases"].items():
         for seed, row in modes.get("second_training", {}).items():
-            lines.append(f"| {case} | {seed} | {row['first_episodes']}, {row['first_test']:.1f} | "
-                         f"{row['second_episodes']}, {row['second_test']:.1f} | "
+            lines.append(f"| {case} | {seed} | {row['first_episodes']}, {row['first_test']:.1f}, "
+                         f"{row['first_reaches'] or '–'} | {row['second_episodes']}, "
+                         f"{row['second_test']:.1f}, {row['second_reaches'] or '–'} | "
                          f"{'yes' if row['second_test'] >= row['first_test'] else 'no'} |")
     raw["commit"] = _commit()
     lines += ["", f"Table written at commit {raw['commit']} (see README.md for the commits "
