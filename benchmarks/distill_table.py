@@ -94,6 +94,10 @@ def _median_iqr(values: list[float]) -> str:
     return f"{statistics.median(values):.1f} ({q1:.1f}–{q3:.1f})"
 
 
+def _median_max(values: list[float]) -> str:
+    return f"{statistics.median(values):.1f} ({max(values):.1f})" if values else "–"
+
+
 def _pct(values: list[float]) -> str:
     if not values:
         return "–"
@@ -145,9 +149,7 @@ def main() -> None:
                 f"{_median_iqr(values('agent'))} | {_median_iqr(values('written'))} | "
                 f"{_pct(values('fidelity'))} | {_median_iqr(values('rules_total'))} | "
                 f"{statistics.median(flagged):g} (min {min(flagged)}) | "
-                f"{statistics.median(values('seconds')):.1f} ({max(values('seconds')):.1f}), "
-                f"{statistics.median(values('cpu_seconds')):.1f} "
-                f"({max(values('cpu_seconds')):.1f}) | "
+                f"{_median_max(values('seconds'))}, {_median_max(values('cpu_seconds'))} | "
                 f"{checks} of {len(got)} |")
         seconds = {s: _second_row(args.runs / case / f"s{s}") for s in seeds}
         seconds = {s: r for s, r in seconds.items() if r is not None}
