@@ -58,6 +58,11 @@ class Selection:
     chosen: list[Chosen]
     fidelity_before: float
     fidelity_after: float
+    """On the selection's own states, after the whole greedy sequence."""
+    check_fidelity: float | None = None
+    """On the states `prune` cut the sequence by, after the kept prefix."""
+    cut: int = 0
+    """Rules `prune` cut off the end of the greedy sequence."""
 
 
 def candidate_conditions(set_keys: list[Condition], max_length: int,
@@ -239,3 +244,38 @@ def select_rules(mu_NS: np.ndarray, set_keys: list[Condition], labels_N: np.ndar
         num_NA += f_N[:, None] * favour.theta_A[None, :]
         current = accuracy
     return Selection(chosen, start_fidelity, current)
+
+
+def owes(chosen: list[Chosen], required: dict[str, list[str]], must_read: frozenset[str],
+         must_favour: frozenset[int]) -> bool:
+    """Whether the rules `chosen` leave a required set unread or an action unfavoured."""
+    used = {c for rule in chosen for c in rule.conditions}
+    live = {name for name, _ in used if name in required} | set(must_read)
+    if any((name, s) not in used for name in live for s in required.get(name, ())):
+        return True
+    return bool(set(must_favour) - {rule.favour.action_index for rule in chosen})
+
+
+def prune(selection: Selection, mu_NS: np.ndarray, set_keys: list[Condition],
+          labels_N: np.ndarray, base_num_NA: np.ndarray, required: dict[str, list[str]],
+          must_read: frozenset[str], must_favour: frozenset[int]) -> Selection:
+    """The shortest prefix of the chosen rules with the best fidelity on other states
+    (`mu_NS`, `labels_N`: states the selection never saw), among the prefixes that owe
+    nothing; greedy steps that only fit the selection's own states are cut off."""
+    column = {key: i for i, key in enumerate(set_keys)}
+    num_NA = base_num_NA.astype(np.float64).copy()
+    best_k, best = None, -1.0
+    for k in range(len(selection.chosen) + 1):
+        if k:
+            rule = selection.chosen[k - 1]
+            f_N = np.prod(mu_NS[:, [column[c] for c in rule.conditions]], axis=1)
+            num_NA += f_N[:, None] * rule.favour.theta_A[None, :]
+        if owes(selection.chosen[:k], required, must_read, must_favour):
+            continue
+        fidelity = _accuracy(num_NA, labels_N)
+        if fidelity > best:
+            best_k, best = k, fidelity
+    if best_k is None:  # no prefix pays its way: keep them all
+        return selection
+    return Selection(selection.chosen[:best_k], selection.fidelity_before,
+                     selection.fidelity_after, best, len(selection.chosen) - best_k)

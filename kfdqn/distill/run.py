@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from kfdqn.distill.induce import Chosen, Favour, select_rules
+from kfdqn.distill.induce import Chosen, Favour, prune, select_rules
 from kfdqn.distill.render import FLAG_PREFIX, Flag, render
 from kfdqn.distill.states import buffer_states, rollouts, seed_base
 from kfdqn.distill.suggest import suggest_inputs
@@ -57,6 +57,8 @@ class DistillSettings:
     gather_episodes: int = 30
     dagger_rounds: int = 2
     dagger_episodes: int = 5
+    check_episodes: int = 10
+    """Agent roll-outs whose states decide where the greedy sequence is cut (0: never)."""
     heldout_episodes: int = 10
     episodes: int = 10
     """Greedy roll-outs per policy for the returns."""
@@ -303,12 +305,21 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
         with torch.no_grad():
             return words.memberships(torch.from_numpy(batch)).double().numpy()
 
+    # Agent roll-outs of their own, to cut the greedy sequence where it stops helping.
+    check = rollouts(env_id, agent, settings.check_episodes, seed_base("check", settings.seed),
+                     max_steps).states
+    check_labels = label(check) if len(check) else np.zeros(0, dtype=np.int64)
+
     def select(batch: np.ndarray, batch_labels: np.ndarray):
-        return select_rules(memberships(batch), set_keys, batch_labels,
-                            _numerator(base, batch), favours, exclude, required,
-                            settings.max_rules, settings.max_length, settings.min_gain,
-                            settings.min_support, must_read, must_favour,
-                            settings.min_agreement)
+        found = select_rules(memberships(batch), set_keys, batch_labels,
+                             _numerator(base, batch), favours, exclude, required,
+                             settings.max_rules, settings.max_length, settings.min_gain,
+                             settings.min_support, must_read, must_favour,
+                             settings.min_agreement)
+        if not len(check):
+            return found
+        return prune(found, memberships(check), set_keys, check_labels,
+                     _numerator(base, check), required, must_read, must_favour)
 
     taken = {r.name.text for r in vocab.tree.rules if r.name is not None}
     names = [n for n in (f"distilled_{i}" for i in range(1, 10 * settings.max_rules + 1))
@@ -465,11 +476,13 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
                       for r, c in zip(rules, selection.chosen, strict=True)],
         "new_inputs": [i.name.text for i in inputs],
         "flagged": flagged,
-        "states": {"train": int(len(states)), "dagger": dagger_states,
+        "states": {"train": int(len(states)), "dagger": dagger_states, "check": int(len(check)),
                    "heldout": int(len(heldout))},
         "fidelity": {"distilled": fidelity, "file_rules": fidelity_file,
                      "written_rules": fidelity_written,
-                     "train": selection.fidelity_after},
+                     "train": selection.fidelity_after,
+                     "check": selection.check_fidelity},
+        "rules_cut": selection.cut,
         "returns": returns,
         "return_seeds": {"first": first, "episodes": settings.episodes},
         "settings": {k: (str(v) if isinstance(v, Path) else v)

@@ -17,6 +17,7 @@ import numpy as np
 
 SEED_BASES: dict[str, int] = {
     "gather": 7_000_000,
+    "check": 7_250_000,
     "dagger": 7_500_000,
     "heldout": 8_000_000,
     "returns": 9_000_000,
