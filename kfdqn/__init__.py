@@ -14,8 +14,7 @@ The Python API (kfdqn.api; the README's "Python API" section):
 """
 
 from kfdqn.envs.autoregister import install as _install_env_registration
-
-__version__ = "0.1.0"
+from kfdqn.version import __version__
 
 _install_env_registration()
 

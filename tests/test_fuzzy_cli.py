@@ -270,6 +270,7 @@ def test_play_render_without_its_dependencies_fails_cleanly(monkeypatch, capsys)
     import gymnasium
 
     import kfdqn.envs.lookup as lookup
+    import kfdqn.fuzzy.play as play
 
     real_make_env = lookup.make_env
 
@@ -282,7 +283,7 @@ def test_play_render_without_its_dependencies_fails_cleanly(monkeypatch, capsys)
         env.reset = reset
         return env
 
-    monkeypatch.setattr(lookup, "make_env", make_env)
+    monkeypatch.setattr(play, "make_env", make_env)  # the name play_episodes calls
     assert main(["play", "--rules", str(CARTPOLE), "--episodes", "1", "--render"]) == 1
     captured = capsys.readouterr()
     assert "pygame" in captured.err and "without --render" in captured.err

@@ -7,9 +7,11 @@ config and seed alone, never from which worker ran it or in which order.
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
 import signal
+import socket
 import sys
 import threading
 import time
@@ -53,8 +55,6 @@ def _die_with_parent(parent_pid: int) -> None:
     when the parent dies (prctl PR_SET_PDEATHSIG); everywhere, a daemon thread checks
     once a second that the parent is still ours (an orphan is re-parented) and exits."""
     if sys.platform.startswith("linux"):
-        import ctypes
-
         try:
             libc = ctypes.CDLL(None, use_errno=True)
             libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
@@ -141,8 +141,6 @@ def check_reachable(address: str, timeout: float = 5.0) -> None:
     """Fail fast on a cluster address nothing listens at: `ray.init` would retry for
     minutes, printing only Ray's own log lines. `auto` and addresses without a port
     are left to Ray."""
-    import socket
-
     target = address.removeprefix("ray://")
     host, sep, port = target.rpartition(":")
     if not sep or not port.isdigit() or not host:

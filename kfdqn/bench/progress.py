@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import time
 
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
 from kfdqn.bench.backends import JobResult
 from kfdqn.bench.plan import RunJob
 
@@ -34,12 +37,9 @@ class BenchProgress:
     def __enter__(self) -> BenchProgress:
         if not self.enabled:
             return self
-        from rich.console import Console
 
         self._console = Console(stderr=True)
         if self._console.is_terminal:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
             self._live = Progress(
                 TextColumn("[bold]bench[/bold]"), BarColumn(),
                 TextColumn("{task.fields[status]}"), TimeElapsedColumn(),

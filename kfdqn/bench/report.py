@@ -14,8 +14,10 @@ import numpy as np
 from kfdqn.atomic import atomic_write_json, atomic_write_text
 from kfdqn.bench.collect import RunRecord
 from kfdqn.bench.plan import ABLATIONS
+from kfdqn.metrics import plots
 from kfdqn.metrics.log import has_success_signal, returns_of, successes_of
 from kfdqn.metrics.presets import MetricSpec
+from kfdqn.version import __version__
 
 # Figure key → (column title, kind). Kinds: "int", "num", "share", "s" (seconds).
 TRAINING_COLUMNS: dict[str, tuple[str, str]] = {
@@ -51,9 +53,7 @@ def versions() -> dict[str, str]:
             found[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
             if package == "kfdqn":
-                import kfdqn
-
-                found[package] = kfdqn.__version__
+                found[package] = __version__
     return found
 
 
@@ -144,8 +144,6 @@ def _band_table(labels, aggregated, spec: MetricSpec, prefix: str) -> list[str]:
 def write_plots(out_dir: Path, groups: dict[str, list[RunRecord]], spec: MetricSpec,
                 env_id: str) -> list[Path]:
     """Every figure that applies to this env and these runs; returns the paths."""
-    from kfdqn.metrics import plots
-
     finished = {label: [r for r in runs if r.log] for label, runs in groups.items()}
     finished = {label: runs for label, runs in finished.items() if runs}
     main = {label: runs for label, runs in finished.items()

@@ -23,6 +23,9 @@ from kfdqn.bench.plan import KNOWLEDGE, TEST_SEED_OFFSET, RunJob, plan_jobs
 from kfdqn.bench.progress import BenchProgress
 from kfdqn.bench.report import write_plots, write_results
 from kfdqn.bench.worker import build_config, check_identity, execute_job, run_state
+from kfdqn.dsl import load_file
+from kfdqn.dsl.binding import spaces_of
+from kfdqn.envs.lookup import make_env
 from kfdqn.errors import UsageError
 from kfdqn.metrics.presets import spec_for
 
@@ -179,15 +182,10 @@ def _check_before_running(env_id: str, jobs: Sequence[RunJob]) -> None:
     """Fail on bad input once, before any worker starts, rather than once per run: an
     unknown env, rules with errors or that do not fit the env, a bad --set, a run dir
     of another bench."""
-    from kfdqn.envs.lookup import make_env
-
     env = make_env(env_id)
     try:
         rules = next((job.rules_path for job in jobs if job.rules_path), None)
         if rules is not None:
-            from kfdqn.dsl import load_file
-            from kfdqn.dsl.binding import spaces_of
-
             load_file(Path(rules), spaces_of(env))
     finally:
         env.close()

@@ -27,9 +27,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import torch
 
 from kfdqn.atomic import atomic_write_bytes
+from kfdqn.deploy.policy import sample_observations
 from kfdqn.errors import KfdqnError, UsageError
+from kfdqn.version import __version__
 
 if TYPE_CHECKING:
     from kfdqn.api import Policy
@@ -61,8 +64,6 @@ def _require_onnx():
 
 def onnx_bytes(module, obs_dim: int, metadata: dict[str, str] | None = None) -> bytes:
     """The serialised ONNX model of a `GreedyPolicy` (checked by onnx.checker)."""
-    import torch
-
     onnx = _require_onnx()
     buffer = io.BytesIO()
     example = torch.zeros((2, obs_dim), dtype=torch.float32)
@@ -106,8 +107,6 @@ def export_onnx(policy: Policy, path: Path, which: str = "agent", *,
                 check_samples: int = 10_000, seed: int = 0) -> OnnxExport:
     """Write `policy`'s greedy action (`which`: agent, q or knowledge) to `path` as ONNX;
     see the module docstring for the checks."""
-    from kfdqn import __version__
-    from kfdqn.deploy.policy import sample_observations
 
     path = Path(path)
     if path.is_dir():

@@ -15,10 +15,10 @@ import importlib.machinery
 import sys
 from types import ModuleType
 
+from kfdqn.envs.registry import register_envs
+
 
 def _register() -> None:
-    from kfdqn.envs.registry import register_envs
-
     register_envs()
 
 

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from kfdqn.metrics.presets import spec_for
+
 GOAL_BY_TERMINATION = ("mountaincar", "acrobot")
 """Env families (lower case) whose episodes terminate exactly when the goal is reached."""
 
@@ -30,7 +32,6 @@ def episode_success(env_id: str, terminated: bool, truncated: bool, info: dict[s
     name = env_id.lower()
     if any(family in name for family in GOAL_BY_TERMINATION):
         return bool(terminated)
-    from kfdqn.metrics.presets import spec_for
 
     bar = spec_for(env_id).success_return
     if bar is not None and episode_return is not None:

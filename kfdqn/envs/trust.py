@@ -16,11 +16,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from kfdqn.dsl.diagnostics import Diagnostic
 from kfdqn.errors import UsageError
 
 if TYPE_CHECKING:
     from kfdqn.dsl.ast import KnowledgeFile
-    from kfdqn.dsl.diagnostics import Diagnostic
 
 __all__ = ["check_file_env", "header_env_checked", "is_registered", "names_code"]
 
@@ -65,8 +65,6 @@ def header_env_checked(tree: KnowledgeFile, filename: str, allow_import: bool
     """The env a checked tree's `knowledge NAME for ENV` header names, and the
     diagnostics (KFR306 an unknown env, KFR307 code without --allow-import) that stop
     it from being built. Builds nothing and imports nothing the file names."""
-    from kfdqn.dsl.diagnostics import Diagnostic
-
     header = tree.header
     if header is None or header.env is None:
         return None, []

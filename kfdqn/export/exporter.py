@@ -18,11 +18,15 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from kfdqn.dsl import ast
+from kfdqn.dsl import ast, parse
+from kfdqn.dsl.analysis import bind_params
+from kfdqn.dsl.diagnostics import has_errors, summary
+from kfdqn.dsl.semantics import initial_theta
 from kfdqn.dsl.source import BOM
 from kfdqn.errors import DiagnosticsError, KfdqnError
 from kfdqn.export.patch import apply_patches
-from kfdqn.export.plan import plan_export
+from kfdqn.export.plan import param_slots, plan_export
+from kfdqn.export.refine import compiled_params, exact_texts
 
 if TYPE_CHECKING:
     from kfdqn.dsl.diagnostics import Diagnostic
@@ -81,10 +85,6 @@ def file_values(tree: ast.KnowledgeFile, n_actions: int, dtype) -> FileValues:
     """θ and the membership parameters a module compiled from `tree` starts from."""
     import torch
 
-    from kfdqn.dsl.analysis import bind_params
-    from kfdqn.dsl.semantics import initial_theta
-    from kfdqn.export.refine import compiled_params
-
     names = action_names_of(tree, n_actions)
     labels = [ast.rule_label(r, k) for k, r in enumerate(tree.rules)]
     theta_AR = torch.tensor(initial_theta(tree, n_actions), dtype=dtype).tolist()
@@ -130,9 +130,6 @@ def export_text(
 
 
 def _export_text(source_text: str, knowledge: FuzzyKnowledge, filename: str) -> ExportResult:
-    from kfdqn.dsl import parse
-    from kfdqn.dsl.diagnostics import has_errors, summary
-
     bom = BOM if source_text.startswith(BOM) else ""
     text = source_text[len(bom):]
     tree, before = parse(text, filename)
@@ -177,9 +174,6 @@ def _export_text(source_text: str, knowledge: FuzzyKnowledge, filename: str) -> 
 
 def _patched(text: str, plan, filename: str):
     """The patched text, its tree and diagnostics; DiagnosticsError unless it lints clean."""
-    from kfdqn.dsl import parse
-    from kfdqn.dsl.diagnostics import has_errors
-
     out = apply_patches(text, plan.patches)
     exported, diagnostics = parse(out, filename)
     if exported is None or has_errors(diagnostics):
@@ -195,10 +189,6 @@ def _patched(text: str, plan, filename: str):
 def _exact_membership_texts(exported, reread, learned, dtype) -> dict:
     """For the sets whose written parameters compile one float step away from the
     learned ones: texts that compile to them exactly (`kfdqn.export.refine`)."""
-    from kfdqn.dsl.analysis import bind_params
-    from kfdqn.export.plan import param_slots
-    from kfdqn.export.refine import exact_texts
-
     out = {}
     for inp in exported.inputs:
         for set_def in inp.sets:
@@ -217,8 +207,6 @@ def _exact_membership_texts(exported, reread, learned, dtype) -> dict:
 def _corner_pattern(tree: ast.KnowledgeFile) -> dict[tuple[str, str], tuple[bool, ...]]:
     """Which neighbouring corners of each triangle/trapezoid coincide: a shoulder or a
     peak is structure (its width never learns), so the export must keep the pattern."""
-    from kfdqn.dsl.analysis import bind_params
-
     out = {}
     for inp in tree.inputs:
         for set_def in inp.sets:

@@ -10,7 +10,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from kfdqn.atomic import ReadOnlyFileError, atomic_write_bytes, atomic_write_new, write_target
+from kfdqn.atomic import (
+    ReadOnlyFileError,
+    atomic_write_bytes,
+    atomic_write_new,
+    check_writable,
+    write_target,
+)
 from kfdqn.errors import KfdqnError
 
 
@@ -58,8 +64,6 @@ def write_atomic(path: Path, text: str, backup: bool = False) -> Path | None:
     saved = None
     try:
         if backup and path.exists():
-            from kfdqn.atomic import check_writable
-
             check_writable(path)  # before the backup: a refused write leaves no copy
             saved = write_backup(path)
         atomic_write_bytes(path, text.encode("utf-8"))

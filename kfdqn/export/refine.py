@@ -17,6 +17,7 @@ import math
 from collections.abc import Callable
 
 from kfdqn.dsl import ast
+from kfdqn.fuzzy import compile_knowledge
 
 _BISECTION_STEPS = 80
 
@@ -35,8 +36,6 @@ def _one_set_file(kind: str, values: dict[str, float]) -> ast.KnowledgeFile:
 
 def compiled_params(kind: str, values: dict[str, float], dtype) -> dict[str, float]:
     """The effective parameters a set written with `values` compiles to."""
-    from kfdqn.fuzzy import compile_knowledge
-
     module = compile_knowledge(_one_set_file(kind, values), learn_memberships=True, dtype=dtype)
     return module.learned_values().memberships[("x", "s")]
 

@@ -17,6 +17,7 @@ import torch
 
 from kfdqn.dsl import ast
 from kfdqn.dsl.analysis import FLOAT32_MAX
+from kfdqn.dsl.printer import format_antecedent
 from kfdqn.errors import KfdqnError
 from kfdqn.fuzzy.module import FuzzyKnowledge
 from kfdqn.fuzzy.reference import evaluate
@@ -93,7 +94,6 @@ def explain(tree: ast.KnowledgeFile, knowledge: FuzzyKnowledge, obs: Sequence[fl
         scores = knowledge(obs_D).tolist()
         probs = knowledge.probs(obs_D).tolist()
         action = int(knowledge.greedy_action(obs_D))
-    from kfdqn.dsl.printer import format_antecedent
 
     names = knowledge.action_names
     rules: list[dict[str, Any]] = []

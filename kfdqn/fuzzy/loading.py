@@ -6,9 +6,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from kfdqn.dsl import ast
+from kfdqn.dsl import ast, check_spaces_of, check_text, raise_on_errors
+from kfdqn.dsl.binding import spaces_of
+from kfdqn.envs.lookup import make_env
+from kfdqn.envs.trust import header_env_checked
 from kfdqn.errors import UsageError
+from kfdqn.fuzzy import compile_knowledge
 from kfdqn.fuzzy.module import FuzzyKnowledge
+from kfdqn.fuzzy.play import check_fits
 
 
 @dataclass
@@ -27,9 +32,6 @@ def rule_file_env(path: Path, allow_import: bool = False
     header's env must be a registered one — a file never makes kfdqn import code, unless
     the user passed --allow-import. Raises UnreadableFileError or DiagnosticsError (the
     header's KFR306/KFR307 with file:line:col)."""
-    from kfdqn.dsl import check_text, raise_on_errors
-    from kfdqn.envs.trust import header_env_checked
-
     text, tree, diagnostics = check_text(path)
     tree = raise_on_errors(path, text, tree, diagnostics)
     assert text is not None  # a tree implies the text decoded
@@ -45,9 +47,6 @@ def load_knowledge(
     """Read and check `path`; with an env (`env_id` from the command line, else the
     file's header, which may name only a registered env unless `allow_import`), check the
     file against its spaces and compile for its action count and observation length."""
-    from kfdqn.dsl import check_spaces_of, raise_on_errors
-    from kfdqn.fuzzy import compile_knowledge
-
     path = Path(path)
     header_env, text, tree = rule_file_env(path, allow_import)
     env_id = env_id or header_env
@@ -58,10 +57,6 @@ def load_knowledge(
                 hint="e.g. --env CartPole-v0, or write `knowledge NAME for CartPole-v0`",
             )
         return LoadedKnowledge(tree, compile_knowledge(tree), None, None)
-
-    from kfdqn.dsl.binding import spaces_of
-    from kfdqn.envs.lookup import make_env
-    from kfdqn.fuzzy.play import check_fits
 
     env = make_env(env_id)
     try:

@@ -10,8 +10,11 @@ import statistics
 from collections.abc import Callable
 from typing import Any
 
+import gymnasium
 import torch
 
+from kfdqn.envs.lookup import make_env
+from kfdqn.envs.success import episode_success
 from kfdqn.errors import KfdqnError
 from kfdqn.fuzzy.module import FuzzyKnowledge
 
@@ -24,8 +27,6 @@ def check_fits(knowledge: FuzzyKnowledge, env, rules_name: str = "the rules") ->
     """Raise `EnvMismatchError` unless the env's spaces suit the knowledge: a 1-D Box
     observation long enough for every input, and a Discrete action space with at least
     as many actions as the knowledge scores."""
-    import gymnasium
-
     obs_space, act_space = env.observation_space, env.action_space
     if not isinstance(act_space, gymnasium.spaces.Discrete):
         raise EnvMismatchError(
@@ -71,10 +72,6 @@ def play_episodes(
     Returns one dict per episode: `episode`, `seed`, `return`, `length`, `success`
     (bool, or None when the env defines no success), `terminated`, `truncated`.
     """
-    import gymnasium
-
-    from kfdqn.envs.lookup import make_env
-
     env = make_env(env_id, render_mode=render_mode)
     try:
         return _play(knowledge, env, env_id, episodes, seed, on_episode)
@@ -96,8 +93,6 @@ def _play(
     seed: int,
     on_episode: Callable[[dict[str, Any]], None] | None,
 ) -> list[dict[str, Any]]:
-    from kfdqn.envs.success import episode_success
-
     results: list[dict[str, Any]] = []
     check_fits(knowledge, env)
     dtype = knowledge.theta.dtype

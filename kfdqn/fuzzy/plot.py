@@ -13,6 +13,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import torch
+
 from kfdqn.atomic import atomic_open
 from kfdqn.dsl import ast
 from kfdqn.errors import KfdqnError
@@ -185,8 +187,6 @@ def decision_surface(
 ) -> Surface:
     """The knowledge's preferred action over inputs `x_name` x `y_name` (each over its
     universe); every other input is held at `at[name]`, else its universe's middle."""
-    import torch
-
     x_input = _input_named(tree, x_name, "--surface")
     y_input = _input_named(tree, y_name, "--surface")
     if x_name == y_name:

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from kfdqn.dsl import ast
+from kfdqn.dsl.semantics import default_of as default_score
+from kfdqn.dsl.semantics import terms_of as visible_terms
 from kfdqn.errors import KfdqnError
 
 OrMode = Literal["probsum", "max"]
@@ -350,9 +352,6 @@ def _finish_levels(lowerer: _Lowerer, roots: list[_Edge]) -> list[bool]:
 def _theta_init(
     tree: ast.KnowledgeFile, action_names: list[str], rules: tuple[ast.Rule, ...]
 ) -> list[list[float]]:
-    from kfdqn.dsl.semantics import default_of as default_score
-    from kfdqn.dsl.semantics import terms_of as visible_terms
-
     # The default is a term *name* (the action's own `default`, else the shared one),
     # read in the action's own terms: `default small` gives an action that redefines
     # `small` its own number (kfdqn.dsl.semantics, which the checks and the exporter

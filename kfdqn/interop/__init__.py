@@ -14,9 +14,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from kfdqn.dsl import ast
+from kfdqn.dsl import ast, dumps, loads
 from kfdqn.errors import UnreadableFileError, UsageError
-from kfdqn.interop.model import ConversionError, System
+from kfdqn.interop import fcl, fis, fll
+from kfdqn.interop.model import ConversionError, System, system_from_tree, tree_from_system
 
 FORMATS = ("fll", "fis", "fcl")
 """The model formats, by file extension."""
@@ -36,8 +37,6 @@ def format_of(path: Path, allow_kfr: bool = False) -> str:
 
 
 def _module(fmt: str):
-    from kfdqn.interop import fcl, fis, fll
-
     return {"fll": fll, "fis": fis, "fcl": fcl}[fmt]
 
 
@@ -64,8 +63,6 @@ def read_model(path: Path) -> System:
 
 
 def system_of_tree(tree: ast.KnowledgeFile, filename: str) -> System:
-    from kfdqn.interop.model import system_from_tree
-
     return system_from_tree(tree, filename)
 
 
@@ -74,9 +71,6 @@ def to_kfr(system: System, bindings: dict[str, ast.InputExpr] | None = None,
     """The `.kfr` text (canonical layout) and tree of a system. The text is checked
     like any rule file; a conversion that would not lint clean of errors is a bug and
     raises DiagnosticsError."""
-    from kfdqn.dsl import dumps, loads
-    from kfdqn.interop.model import tree_from_system
-
     tree = tree_from_system(system, bindings, env)
     text = dumps(tree)
     return text, loads(text, system.where.file + " (converted)")

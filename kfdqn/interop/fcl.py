@@ -25,7 +25,9 @@ import re
 from dataclasses import dataclass
 
 from kfdqn.dsl import ast
+from kfdqn.dsl.printer import format_expr
 from kfdqn.interop import model
+from kfdqn.interop.fll import parse_binding
 from kfdqn.interop.model import (
     FuzzySet,
     InputVar,
@@ -333,8 +335,6 @@ class _Parser:
                 raise refuse(self.where(tok), f"input '{tok.text}' has no FUZZIFY block")
             inp = fuzzify[tok.text]
             if meta:
-                from kfdqn.interop.fll import parse_binding
-
                 inp.binding = parse_binding(meta, str(self.where(tok)))
             inputs.append(inp)
         outputs: list[OutputVar] = []
@@ -497,8 +497,6 @@ def _term(s: FuzzySet) -> str:
 
 
 def write(system: System) -> str:
-    from kfdqn.dsl.printer import format_expr
-
     file = system.where.file
     head = f"FUNCTION_BLOCK {system.name}"
     if system.env:

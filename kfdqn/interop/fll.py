@@ -26,8 +26,11 @@ import math
 import re
 
 from kfdqn.dsl import ast
+from kfdqn.dsl.parser import parse_syntax
+from kfdqn.dsl.printer import dumps, format_expr
 from kfdqn.interop import model
 from kfdqn.interop.model import (
+    ConversionError,
     FuzzySet,
     InputVar,
     OutputTerm,
@@ -472,9 +475,6 @@ def _binding(text: str, where: Where) -> ast.InputExpr:
 
 def parse_binding(text: str, where: str) -> ast.InputExpr:
     """`obs[3]`, `abs(obs[1])`, `min(obs[0:4])` ... read by the `.kfr` parser itself."""
-    from kfdqn.dsl.parser import parse_syntax
-    from kfdqn.interop.model import ConversionError
-
     tree, diagnostics = parse_syntax(f"input x = {text} in [0, 1] {{ a = gaussian(0, 1) }}\n")
     if tree is None or not tree.inputs:
         raise ConversionError(f"{where}: '{text}' is not an input expression",
@@ -484,8 +484,6 @@ def parse_binding(text: str, where: str) -> ast.InputExpr:
 
 def _declarations(lines: list[str], where: Where | None, notes: list[str]
                   ) -> list[ast.Action | ast.OutputBlock]:
-    from kfdqn.dsl.parser import parse_syntax
-
     tree, _ = parse_syntax("\n".join(lines) + "\n")
     items = [] if tree is None else list(tree.items)
     if tree is None or not all(isinstance(i, (ast.Action, ast.OutputBlock)) for i in items):
@@ -531,8 +529,6 @@ def _set_term(s: FuzzySet) -> str:
 
 def write(system: System) -> str:
     """The `.fll` text of a system (FuzzyLite's own layout, two-space indents)."""
-    from kfdqn.dsl.printer import dumps, format_expr
-
     out: list[str] = []
     file = system.where.file
 

@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from kfdqn.dsl import ast
+from kfdqn.dsl.analysis import RESERVED
+from kfdqn.dsl.printer import format_number
 from kfdqn.errors import KfdqnError
 
 Kind = Literal["gaussian", "triangle", "trapezoid", "sigmoid"]
@@ -67,16 +69,12 @@ def refuse(where: Where, message: str, hint: str | None = None) -> ConversionErr
 def number(value: float, text: str | None = None) -> ast.Number:
     """A kfr number; `text` is kept when it is the spelling of `value` the printer keeps
     (so `0.50` stays `0.50` through a conversion)."""
-    from kfdqn.dsl.printer import format_number
-
     candidate = ast.Number(float(value), text or "")
     return ast.Number(float(value), format_number(candidate))
 
 
 def spell(n: ast.Number) -> str:
     """A number as every format reads it: the author's spelling when it is plain."""
-    from kfdqn.dsl.printer import format_number
-
     return format_number(n)
 
 
@@ -528,8 +526,6 @@ _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 def kfr_name(raw: str, where: Where, notes: list[str], what: str) -> str:
     """`raw` as a `.kfr` name: kept when it is one; else its other characters become
     `_` (MATLAB allows 'Food-Quality'), said in a note. A reserved word gets a `_`."""
-    from kfdqn.dsl.analysis import RESERVED
-
     name = raw
     if not _NAME.match(name):
         name = "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in raw) or "_"

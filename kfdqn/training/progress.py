@@ -12,6 +12,16 @@ import time
 from collections import deque
 from typing import Any
 
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
 _TIME_WIDTH = 7  # "0:01:23" (TimeElapsedColumn / TimeRemainingColumn)
 _BAR_MIN, _BAR_MAX = 10, 40
 
@@ -36,15 +46,6 @@ class TrainingProgress:
     def __enter__(self) -> TrainingProgress:
         if not self.enabled:
             return self
-        from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
 
         self._bar = BarColumn(bar_width=_BAR_MAX)
         self._progress = Progress(

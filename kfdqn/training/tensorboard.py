@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from kfdqn.errors import ConfigError
 from kfdqn.rundir import TENSORBOARD_DIR
@@ -61,6 +62,7 @@ class TensorBoardLog:
 
     def __init__(self, run_dir: Path, agent: Any, start_episode: int = 0) -> None:
         require_tensorboard()
+        # torch's writer needs the optional tensorboard package (kfdqn[tensorboard]).
         from torch.utils.tensorboard import SummaryWriter
 
         self.agent = agent
@@ -96,8 +98,6 @@ class TensorBoardLog:
             self._rules(step, int(record.get("length") or 0))
 
     def _rules(self, step: int, length: int) -> None:
-        import torch
-
         knowledge = self.knowledge
         labels = knowledge.rule_labels
         with torch.no_grad():
@@ -118,8 +118,6 @@ class TensorBoardLog:
     def _mean_firing(self, length: int) -> np.ndarray | None:
         """Mean f_k [R] over the last episode's observations, which are the replay
         buffer's newest `length` rows (None when the agent keeps no buffer)."""
-        import torch
-
         buffer = self.buffer
         if buffer is None or buffer.size == 0 or length <= 0:
             return None
