@@ -20,7 +20,7 @@ from kfdqn.atomic import atomic_write_text
 from kfdqn.distill import DistillSettings, distill
 
 FIRST = {"new_input_sets": 3, "buffer_share": 0.5, "min_gain": 0.002, "gather_episodes": 10,
-         "heldout_episodes": 5, "min_agreement": 0.0}
+         "heldout_episodes": 5, "min_agreement": 0.0, "check_episodes": 0}
 """The settings of the first version, before any choice on validation runs."""
 
 VARIANTS: dict[str, dict] = {
@@ -35,6 +35,7 @@ VARIANTS: dict[str, dict] = {
     "no agreement floor": {"min_agreement": 0.0},
     "10 gathering roll-outs": {"gather_episodes": 10},
     "5 held-out roll-outs": {"heldout_episodes": 5},
+    "no cut (no check roll-outs)": {"check_episodes": 0},
 }
 
 
@@ -42,7 +43,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--variants", default="", help="comma-separated names (default: all)")
     args = parser.parse_args()
+    chosen = [v for v in args.variants.split(",") if v] or list(VARIANTS)
     base = DistillSettings(new_inputs=True, max_rules=14)
     lines = ["# kfdqn distill: the settings tried on validation runs", "",
              "Each row changes the final defaults as named (`first version`: the settings "
@@ -53,7 +56,8 @@ def main() -> None:
              "|---|---|---|---|---|---|"]
     raw = []
     for run in args.runs:
-        for name, change in VARIANTS.items():
+        for name in chosen:
+            change = VARIANTS[name]
             report = distill(run, replace(base, **change)).report
             row = {"run": str(run), "variant": name, "fidelity": report["fidelity"]["distilled"],
                    "distilled": report["returns"]["distilled"]["mean"],
