@@ -14,7 +14,7 @@ import pytest
 import kfdqn
 from kfdqn.cli.app import main
 from kfdqn.cli.fmt_cmd import format_text
-from kfdqn.distill.induce import Favour, select_rules
+from kfdqn.distill.induce import Chosen, Favour, Selection, owes, prune, select_rules
 from kfdqn.distill.render import BEGIN_MARK, END_MARK, FLAG_PREFIX, Flag, render
 from kfdqn.dsl import loads
 from kfdqn.dsl.parser import parse_syntax
@@ -227,3 +227,23 @@ def test_selection_finds_the_agents_boundary_and_stops():
     assert len(selection.chosen) <= 2
     assert {(c.conditions, c.favour.action_index) for c in selection.chosen} <= {
         ((("x", "high"),), 1), ((("x", "low"),), 0)}
+
+
+def test_prune_cuts_the_steps_that_only_fit_the_selection_states():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-1, 1, 1000)
+    mu = np.stack([np.clip(0.5 - x, 0, 1), np.clip(0.5 + x, 0, 1)], axis=1)
+    keys = [("x", "low"), ("x", "high")]
+    favours = [Favour(a, f"a{a}", "large", np.eye(2)[a]) for a in (0, 1)]
+    good = Chosen(((("x", "high")),), favours[1], 0.5, 0.9, 0.4)
+    bad = Chosen(((("x", "high")),), favours[0], 0.5, 0.1, 0.01)  # undoes the good rule
+    labels = (x > 0).astype(np.int64)
+    kept = prune(Selection([good, bad, bad], 0.5, 0.9), mu, keys, labels, np.zeros((1000, 2)),
+                 {}, frozenset(), frozenset())
+    assert kept.chosen == [good] and kept.cut == 2
+    # a prefix that leaves a suggested set unread is never the one kept
+    required = {"x": ["low", "high"]}
+    assert owes([good], required, frozenset(), frozenset())
+    kept = prune(Selection([good, bad], 0.5, 0.9), mu, keys, labels, np.zeros((1000, 2)),
+                 required, frozenset(), frozenset())
+    assert kept.chosen == []  # every longer prefix leaves x's `low` unread
