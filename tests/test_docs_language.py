@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from kfdqn.cli.app import main
-from kfdqn.dsl.diagnostics import CODES
+from kfdqn.dsl.catalogue import CODES
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "language.md"
 TEXT = DOC.read_text(encoding="utf-8")

@@ -8,7 +8,8 @@ import pytest
 
 from kfdqn.dsl import check_text, loads, parse
 from kfdqn.dsl.binding import EnvSpaces, check_spaces
-from kfdqn.dsl.diagnostics import CODES, Diagnostic, render_json, render_text
+from kfdqn.dsl.catalogue import CODES
+from kfdqn.dsl.diagnostics import Diagnostic, render_json, render_text
 from kfdqn.errors import DiagnosticsError
 
 BASE = """\
@@ -124,6 +125,7 @@ CASES = [
          BASE + "rule c: IF angle IS left AND angle IS right THEN idle IS large\n")),
     ("KFR209", sub("THEN push_left IS large", "THEN push_left IS large WITH 0"),
      sub("THEN push_left IS large", "THEN push_left IS large WITH 0.01")),
+    ("KFR210", "# kfr: allow KFR299\n" + BASE, "# kfr: allow KFR208\n" + BASE),
 ]  # fmt: skip
 
 
@@ -360,6 +362,27 @@ def test_a_comment_can_allow_warnings_but_not_errors():
     broken = sub("IF angle IS left", "IF angel IS left")
     assert "KFR101" in codes("# kfr: allow KFR101 KFR202\n" + broken)
     assert "KFR202" not in codes("# kfr: allow KFR101 KFR202\n" + broken)
+
+
+def test_an_allow_comment_at_the_end_of_a_line_allows_that_line_only():
+    repeat = "rule c: IF angle IS left THEN push_left IS large"  # KFR205, on the last line
+    assert "KFR205" in codes(BASE + repeat + "\n")
+    assert "KFR205" not in codes(BASE + repeat + "  # kfr: allow KFR205\n")
+    # at the end of another line it allows nothing here (and nothing file-wide)
+    elsewhere = sub("action push_right = 1", "action push_right = 1  # kfr: allow KFR205")
+    assert "KFR205" in codes(elsewhere + repeat + "\n")
+    # errors stay, whatever the comment says
+    broken = sub("THEN push_left IS large", "THEN push_left IS lrge  # kfr: allow KFR104")
+    assert "KFR104" in codes(broken)
+
+
+def test_an_allow_comment_names_unknown_codes_as_KFR210():
+    found = diags("# kfr: allow KFR205 KFR999\n" + BASE)
+    [unknown] = [d for d in found if d.code == "KFR210"]
+    assert (unknown.span.line, unknown.span.column) == (1, 21)
+    assert "KFR999" in unknown.message and unknown.severity == "warning"
+    per_line = diags(sub("action push_left  = 0", "action push_left  = 0 # kfr: allow KFR000"))
+    assert [(d.code, d.span.line) for d in per_line if d.code == "KFR210"] == [("KFR210", 6)]
 
 
 def test_several_syntax_errors_in_one_run():

@@ -9,7 +9,6 @@ import pytest
 
 from kfdqn.dsl import ast as A
 from kfdqn.dsl import dumps, loads, parse
-from kfdqn.dsl.fastpath import grammar_lines
 from kfdqn.dsl.grammar import grammar_text
 from kfdqn.dsl.parser import parse_syntax
 from kfdqn.dsl.semantics import initial_theta
@@ -225,12 +224,6 @@ def test_huge_line():
     assert len(diagnostics[0].message) < 300
 
 
-def test_grammar_holds_the_fast_path_patterns():
-    lines = grammar_text().splitlines()
-    for line in grammar_lines():
-        assert line in lines
-
-
 def test_grammar_is_the_repository_file():
     assert grammar_text() == (ROOT / "grammar" / "kfr.lark").read_text(encoding="utf-8")
 
@@ -264,3 +257,24 @@ def test_theta_agrees_with_the_compiled_module():
         module = compile_knowledge(tree)
         expected = initial_theta(tree, n_actions=module.theta.shape[0])
         assert module.theta.detach().tolist() == expected
+
+
+def test_importing_the_language_and_parsing_load_no_torch():
+    """`kfdqn.dsl` (parser, checks, printer) must stay usable without torch: linting a
+    file in a fresh process imports neither torch nor gymnasium."""
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys\n"
+        "import kfdqn.dsl\n"
+        "from kfdqn.dsl import parse, dumps\n"
+        "tree, found = parse(open(sys.argv[1], encoding='utf-8').read())\n"
+        "dumps(tree)\n"
+        "print(sorted(m for m in ('torch', 'gymnasium') if m in sys.modules))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", probe, str(ROOT / "rules" / "cartpole.kfr")],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    assert out.stdout.strip() == "[]", out.stderr

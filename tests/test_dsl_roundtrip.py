@@ -249,54 +249,6 @@ def test_random_bytes_in_a_file_give_only_diagnostics(tmp_path_factory, data: by
         assert any(d.is_error for d in diagnostics)
 
 
-def _spans(node: object) -> list:
-    """Every span in a tree, in a fixed order (spans take no part in equality)."""
-    import dataclasses
-
-    out = []
-    if dataclasses.is_dataclass(node):
-        for f in dataclasses.fields(node):
-            value = getattr(node, f.name)
-            if isinstance(value, A.Span):
-                out.append((type(node).__name__, f.name, value))
-            else:
-                out += _spans(value)
-    elif isinstance(node, tuple):
-        for x in node:
-            out += _spans(x)
-    return out
-
-
-plain_rules = st.builds(
-    A.Rule,
-    st.lists(atoms, min_size=1, max_size=4).map(
-        lambda xs: xs[0] if len(xs) == 1 else A.And(tuple(xs))
-    ),
-    st.lists(consequents, min_size=1, max_size=3).map(tuple),
-    st.none() | name_nodes,
-    st.none() | numbers,
-)
-
-
-@SETTINGS
-@given(plain_rules, st.sampled_from(["", "   ", "\t"]))
-def test_the_word_walk_and_the_regex_split_of_plain_rules_agree(rule: A.Rule, pad: str):
-    from kfdqn.dsl import parser
-
-    text = pad + " ".join(dumps(A.KnowledgeFile((rule,))).split()) + "\n"  # one line
-    trees = []
-    for word_scan in (True, False):
-        parser.WORD_SCAN = word_scan
-        try:
-            tree, diagnostics = parse_syntax(text)
-        finally:
-            parser.WORD_SCAN = True
-        assert tree is not None, (text, diagnostics)
-        trees.append(tree)
-    assert trees[0] == trees[1] == A.KnowledgeFile((rule,))
-    assert _spans(trees[0]) == _spans(trees[1])
-
-
 WORDS = PIECES + sorted(KEYWORDS) + [
     "x", "a", "l", "gaussian", "triangle", "0.5", "-1", "2", "1e-3", "# c\n", "IS", "NOT",
 ]  # fmt: skip

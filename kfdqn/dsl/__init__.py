@@ -7,18 +7,23 @@
 
 `parse` returns the tree whenever the text parsed (even when the semantic checks found
 errors; check the diagnostics), and None on a syntax error.
+
+The parser (and so lark) and the checks are imported on first use, deliberately: a
+module that needs only the syntax tree (`kfdqn.dsl.ast`) imports this package too, and
+should not pay for them.
 """
 
 from __future__ import annotations
 
 import os
-import re
 import stat
 from pathlib import Path
 
-from kfdqn.dsl.ast import KnowledgeFile
-from kfdqn.dsl.binding import EnvSpaces
-from kfdqn.dsl.diagnostics import Diagnostic, has_errors, sort_key, summary
+from kfdqn.dsl import allow, printer
+from kfdqn.dsl.ast import KnowledgeFile, Span
+from kfdqn.dsl.binding import EnvSpaces, check_spaces
+from kfdqn.dsl.diagnostics import Diagnostic, has_errors, summary
+from kfdqn.dsl.source import KFR005, DecodeFailure, decode
 from kfdqn.errors import DiagnosticsError, UnreadableFileError
 
 __all__ = [
@@ -42,50 +47,23 @@ def parse(
 ) -> tuple[KnowledgeFile | None, list[Diagnostic]]:
     """Syntax and semantic checks (and env checks when `spaces` is given), sorted by
     position. Never raises for bad input."""
-    import gc
-
     from kfdqn.dsl.analysis import check
     from kfdqn.dsl.parser import parse_syntax
 
-    # A big file's tree is hundreds of thousands of small acyclic objects; the cyclic
-    # collector would rescan them again and again while the checks run.
-    gc_was_enabled = gc.isenabled()
-    gc.disable()
-    try:
-        tree, diagnostics = parse_syntax(text, filename)
-        if tree is not None:
-            diagnostics = diagnostics + check(tree, filename)
-            if spaces is not None:
-                from kfdqn.dsl.binding import check_spaces
-
-                diagnostics += check_spaces(tree, spaces, filename)
-    finally:
-        if gc_was_enabled:
-            gc.enable()
-    return tree, apply_allowances(diagnostics, text)
+    tree, diagnostics = parse_syntax(text, filename)
+    if tree is not None:
+        diagnostics = diagnostics + check(tree, filename)
+        if spaces is not None:
+            diagnostics += check_spaces(tree, spaces, filename)
+    return tree, apply_allowances(diagnostics, text, filename)
 
 
-_ALLOW_RE = re.compile(r"#\s*kfr:\s*allow\b([^\r\n]*)", re.IGNORECASE)
-_CODE_RE = re.compile(r"KFR\d{3}", re.IGNORECASE)
-
-
-def allowed_warnings(text: str) -> set[str]:
-    """Warning codes a file switches off with a comment `# kfr: allow KFR207 KFR208`
-    (anywhere in the file, for the whole file). Errors cannot be switched off."""
-    if "kfr:" not in text.lower():
-        return set()
-    return {
-        code.upper() for m in _ALLOW_RE.finditer(text) for code in _CODE_RE.findall(m.group(1))
-    }
-
-
-def apply_allowances(diagnostics: list[Diagnostic], text: str) -> list[Diagnostic]:
-    """The diagnostics without the warnings `text` switches off (`allowed_warnings`),
-    in report order."""
-    allowed = allowed_warnings(text)
-    if allowed:
-        diagnostics = [d for d in diagnostics if d.is_error or d.code not in allowed]
-    return sorted(diagnostics, key=sort_key)
+def apply_allowances(
+    diagnostics: list[Diagnostic], text: str, filename: str | None = None
+) -> list[Diagnostic]:
+    """The diagnostics without the warnings `text` switches off with `# kfr: allow`
+    comments (file-wide or per line, see allow.py), in report order."""
+    return allow.apply_allowances(diagnostics, text, filename)
 
 
 def loads(text: str, filename: str = "<string>", spaces: EnvSpaces | None = None) -> KnowledgeFile:
@@ -149,8 +127,6 @@ def read_rule_bytes(path: Path) -> bytes:
 def read_source(path: str | Path) -> tuple[str | None, list[Diagnostic]]:
     """The text of a rule file (BOM dropped, CRLF kept), or None and a KFR005 diagnostic
     when its bytes are not UTF-8. Raises UnreadableFileError when it cannot be read."""
-    from kfdqn.dsl.ast import Span
-    from kfdqn.dsl.source import DecodeFailure, decode
 
     data = read_rule_bytes(Path(path))
     try:
@@ -159,7 +135,7 @@ def read_source(path: str | Path) -> tuple[str | None, list[Diagnostic]]:
         span = Span(bad.line, bad.column, bad.line, bad.column + 1, 0, 0)
         return None, [
             Diagnostic.make(
-                "KFR005",
+                KFR005,
                 f"the file is not UTF-8 text (byte {bad.offset} cannot be decoded)",
                 span,
                 str(path),
@@ -185,9 +161,7 @@ def check_spaces_of(
 ) -> list[Diagnostic]:
     """The env checks of an already checked tree (what `parse` adds with `spaces`), so a
     caller that learns the env only from the checked file need not parse it twice."""
-    from kfdqn.dsl.binding import check_spaces
-
-    return apply_allowances(check_spaces(tree, spaces, filename), text)
+    return apply_allowances(check_spaces(tree, spaces, filename), text, filename)
 
 
 def raise_on_errors(path: str | Path, text: str | None, tree: KnowledgeFile | None,
@@ -228,6 +202,4 @@ def named_env(path: str | Path) -> str | None:
 
 def dumps(tree: KnowledgeFile) -> str:
     """The canonical text of a tree, comments kept, items in their order."""
-    from kfdqn.dsl.printer import dumps as _dumps
-
-    return _dumps(tree)
+    return printer.dumps(tree)

@@ -12,8 +12,25 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from kfdqn.dsl.ast import Abs, Feature, InputExpr, KnowledgeFile, ObsIndex, ObsSlice
+from kfdqn.dsl.ast import Abs, Feature, InputExpr, KnowledgeFile, ObsIndex, ObsSlice, Span
+from kfdqn.dsl.codes import Code, declare
 from kfdqn.dsl.diagnostics import Diagnostic
+
+# The codes of the checks against an env (KFR306 and KFR307 are said where the header's
+# env is looked up, kfdqn/envs/trust.py and `kfdqn lint`).
+KFR301 = declare("KFR301", "error", "observation index out of range")
+KFR302 = declare("KFR302", "error", "observation slice out of range")
+KFR303 = declare("KFR303", "error", "action index outside the env's Discrete action space")
+KFR304 = declare("KFR304", "warning", "universe reaches beyond the env's observation bounds")
+KFR305 = declare(
+    "KFR305", "error", "the env's spaces cannot be checked against (not Box / Discrete)"
+)
+KFR306 = declare(
+    "KFR306", "error", "the header names an env that is unknown or cannot be built"
+)
+KFR307 = declare(
+    "KFR307", "error", "the header names code (module:Name), which a rule file may not run"
+)
 
 
 @dataclass(frozen=True)
@@ -59,7 +76,7 @@ def check_spaces(
     out: list[Diagnostic] = []
     where = spaces.label
 
-    def add(code: str, message: str, span, help: str | None = None) -> None:
+    def add(code: Code, message: str, span, help: str | None = None) -> None:
         out.append(Diagnostic.make(code, message, span, filename, help))
 
     flat = spaces.obs_shape is not None and len(spaces.obs_shape) == 1
@@ -67,7 +84,7 @@ def check_spaces(
         what = "not a Box" if spaces.obs_shape is None else f"of shape {spaces.obs_shape}"
         span = tree.inputs[0].span if tree.inputs else tree.span
         add(
-            "KFR305",
+            KFR305,
             f"the observation space of {where} is {what}; inputs need a flat vector",
             span,
             "use an env whose observations are a 1-D Box (or flatten them with a wrapper)",
@@ -75,7 +92,7 @@ def check_spaces(
     if spaces.n_actions is None:
         span = tree.actions[0].span if tree.actions else tree.span
         add(
-            "KFR305",
+            KFR305,
             f"the action space of {where} is not Discrete(n)",
             span,
             "KFDQN chooses among discrete actions",
@@ -94,7 +111,7 @@ def check_spaces(
             above = math.isfinite(hi_b) and hi > hi_b + tol_hi
             if below or above:
                 add(
-                    "KFR304",
+                    KFR304,
                     f"the universe [{lo:g}, {hi:g}] of input '{inp.name.text}' reaches beyond "
                     f"what {where} can observe there: [{lo_b:.6g}, {hi_b:.6g}]",
                     _join(inp.lo.span, inp.hi.span),
@@ -104,7 +121,7 @@ def check_spaces(
         for action in tree.actions:
             if action.index >= spaces.n_actions:
                 add(
-                    "KFR303",
+                    KFR303,
                     f"action '{action.name.text}' has index {action.index}, but {where} has "
                     f"{spaces.n_actions} actions (0..{spaces.n_actions - 1})",
                     action.index_span,
@@ -113,9 +130,7 @@ def check_spaces(
     return out
 
 
-def _join(a, b):
-    from kfdqn.dsl.ast import Span
-
+def _join(a: Span, b: Span) -> Span:
     return Span(a.line, a.column, b.end_line, b.end_column, a.start, b.end)
 
 
@@ -123,7 +138,7 @@ def _check_expr(expr: InputExpr, size: int, where: str, add) -> bool:
     if isinstance(expr, ObsIndex):
         if not -size <= expr.index < size:
             add(
-                "KFR301",
+                KFR301,
                 f"obs[{expr.index}] is out of range: {where} observes {size} values "
                 f"(obs[0] .. obs[{size - 1}])",
                 expr.span,
@@ -138,7 +153,7 @@ def _check_expr(expr: InputExpr, size: int, where: str, add) -> bool:
     for bound in (s.start, s.stop):
         if bound is not None and not -size <= bound <= size:
             add(
-                "KFR302",
+                KFR302,
                 f"the slice {_slice_text(s)} reaches past the {size} values {where} observes",
                 s.span,
                 f"slice bounds go from 0 to {size}",
@@ -146,7 +161,7 @@ def _check_expr(expr: InputExpr, size: int, where: str, add) -> bool:
             return False
     if not _indices(s, size):
         add(
-            "KFR302",
+            KFR302,
             f"the slice {_slice_text(s)} selects no value of the {size} observed",
             s.span,
             None,

@@ -18,9 +18,14 @@ import math
 import random
 from typing import Any
 
-from kfdqn.dsl.analysis import bind_params, condition_key
 from kfdqn.dsl.ast import And, Antecedent, Input, Is, KnowledgeFile, MembershipFn, Not
+from kfdqn.dsl.checks import Context, register
+from kfdqn.dsl.codes import declare
 from kfdqn.dsl.diagnostics import Diagnostic
+from kfdqn.dsl.semantics import bind_params, condition_key
+
+KFR206 = declare("KFR206", "warning", "part of an input's universe is covered by no set")
+KFR207 = declare("KFR207", "warning", "a region of the input box where no rule fires strongly")
 
 GRID = 257
 COVER_THRESHOLD = 0.2
@@ -86,6 +91,12 @@ def _hedged(np: Any, mu: Any, atom: Is) -> Any:
     return 1.0 - mu if atom.negated else mu
 
 
+@register(KFR206, KFR207, stage="coverage")
+def check_coverage_of(ctx: Context) -> None:
+    """The numeric checks, as a registered check (on a tree without errors)."""
+    ctx.out += check_coverage(ctx.tree, ctx.filename, ctx.keys)
+
+
 def check_coverage(
     tree: KnowledgeFile, filename: str, keys: list[object] | None = None
 ) -> list[Diagnostic]:
@@ -107,7 +118,7 @@ def check_coverage(
             low = [x for x, t in zip(xs, top, strict=True) if t < COVER_THRESHOLD]
             out.append(
                 Diagnostic.make(
-                    "KFR206",
+                    KFR206,
                     f"no set of input '{inp.name.text}' reaches {COVER_THRESHOLD:g} between "
                     f"{min(low):.4g} and {max(low):.4g} (lowest {lowest:.3g} at "
                     f"{xs[top.index(lowest)]:.4g})",
@@ -169,7 +180,7 @@ def _dead_regions(
     share = sum(weak) / SAMPLES
     return [
         Diagnostic.make(
-            "KFR207",
+            KFR207,
             f"in {share:.0%} of the input box no rule fires strongly (per-condition "
             f"strength below {FIRE_THRESHOLD:g}); weakest near {where}",
             tree.rules[0].span,

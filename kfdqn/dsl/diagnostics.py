@@ -1,9 +1,10 @@
 """Diagnostics as values, and their renderers (plain text with carets, and JSON).
 
-A diagnostic carries a stable code (`KFR101`), a severity, the smallest span that shows
-the problem, a message, an optional help line ("did you mean …") and notes that point
-at related places (the first declaration of a duplicate name). Rendering is separate,
-so the CLI, tests and other tools can show the same values their own way.
+A diagnostic carries a stable code (`KFR101`, declared in codes.py), a severity, the
+smallest span that shows the problem, a message, an optional help line ("did you mean
+…") and notes that point at related places (the first declaration of a duplicate name).
+Rendering is separate, so the CLI, tests and other tools can show the same values their
+own way.
 """
 
 from __future__ import annotations
@@ -12,66 +13,10 @@ import difflib
 import json
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
 
 from kfdqn.dsl.ast import NO_SPAN, Span
+from kfdqn.dsl.codes import Severity, severity_of
 from kfdqn.dsl.source import LineIndex
-
-Severity = Literal["error", "warning"]
-
-# The stable codes, with a one-line title each (each with an example in docs/language.md;
-# tests/test_docs_language.py keeps the two in step). Codes are never
-# reused for a different meaning.
-CODES: dict[str, tuple[Severity, str]] = {
-    # ---- syntax and text
-    "KFR001": ("error", "syntax error: unexpected token or character"),
-    "KFR002": ("error", "unterminated construct (a block or bracket never closed)"),
-    "KFR003": ("error", "malformed number"),
-    "KFR004": ("error", "expression nested too deeply"),
-    "KFR005": ("error", "the file is not UTF-8 text"),
-    "KFR006": ("error", "an integer (of at most 9 digits) is required here"),
-    "KFR007": ("error", "unknown membership function"),
-    # ---- names
-    "KFR101": ("error", "unknown input"),
-    "KFR102": ("error", "unknown fuzzy set of an input"),
-    "KFR103": ("error", "unknown action"),
-    "KFR104": ("error", "unknown output term"),
-    "KFR105": ("error", "duplicate name"),
-    "KFR106": ("error", "duplicate action index"),
-    "KFR107": ("error", "a keyword used as a name"),
-    "KFR108": ("error", "unknown option or option value"),
-    "KFR109": ("error", "more than one header or shared output block"),
-    # ---- values
-    "KFR110": ("error", "wrong arguments to a membership function"),
-    "KFR111": ("error", "invalid membership parameter (sigma <= 0 or below float32, slope = 0)"),
-    "KFR112": ("error", "membership points out of order"),
-    "KFR113": ("error", "a number is NaN, infinite or beyond float32 (±3.4e38)"),
-    "KFR114": ("error", "empty universe (LO >= HI)"),
-    "KFR115": ("error", "empty observation slice"),
-    "KFR116": ("error", "negative rule weight"),
-    # ---- rules
-    "KFR120": ("error", "the file has no rules"),
-    "KFR121": ("error", "no default term for an action a rule leaves out"),
-    "KFR122": ("error", "a rule names the same action twice"),
-    # ---- warnings
-    "KFR201": ("warning", "a set's centre lies outside its input's universe"),
-    "KFR202": ("warning", "unused fuzzy set"),
-    "KFR203": ("warning", "unused input"),
-    "KFR204": ("warning", "conflicting rules: same condition, different advice"),
-    "KFR205": ("warning", "duplicate rule: same condition, same advice"),
-    "KFR206": ("warning", "part of an input's universe is covered by no set"),
-    "KFR207": ("warning", "a region of the input box where no rule fires strongly"),
-    "KFR208": ("warning", "an action no rule favours"),
-    "KFR209": ("warning", "a rule with weight 0 never fires"),
-    # ---- against an environment's spaces
-    "KFR301": ("error", "observation index out of range"),
-    "KFR302": ("error", "observation slice out of range"),
-    "KFR303": ("error", "action index outside the env's Discrete action space"),
-    "KFR304": ("warning", "universe reaches beyond the env's observation bounds"),
-    "KFR305": ("error", "the env's spaces cannot be checked against (not Box / Discrete)"),
-    "KFR306": ("error", "the header names an env that is unknown or cannot be built"),
-    "KFR307": ("error", "the header names code (module:Name), which a rule file may not run"),
-}
 
 
 @dataclass(frozen=True)
@@ -102,8 +47,8 @@ class Diagnostic:
         help: str | None = None,
         notes: Sequence[Note] = (),
     ) -> Diagnostic:
-        """A diagnostic whose severity is the code's (see CODES)."""
-        return cls(code, message, span, filename, help, tuple(notes), CODES[code][0])
+        """A diagnostic whose severity is the code's (as declared, see codes.py)."""
+        return cls(str(code), message, span, filename, help, tuple(notes), severity_of(code))
 
     @property
     def is_error(self) -> bool:

@@ -23,3 +23,10 @@ def grammar_text() -> str:
         pass
     repo_copy = Path(__file__).resolve().parents[2] / "grammar" / GRAMMAR_FILE
     return repo_copy.read_text("utf-8")
+
+
+RESERVED = frozenset(
+    {"not", "very", "somewhat", "and", "or", "then", "with", "is", "if", "rule", "default"}
+)
+"""Words that cannot name anything: the grammar reads them as keywords where a name
+could also stand (after IS, after IF, in a term block)."""

@@ -2,6 +2,9 @@
 initial consequent matrix θ[a, k]. Shared by the checks (conflicts, favoured actions)
 and available to anyone who needs the numbers without torch.
 
+Also: a membership function's parameters by name (`bind_params`), and when two
+conditions mean the same (`condition_key`).
+
 Term resolution: an action that declares its own terms sees the shared `output` terms
 overridden by its own (same name → its own number); its default is its own `default`
 when it gives one, else the shared one. θ[a, k] is the `@ value` of rule k's consequent
@@ -10,7 +13,16 @@ for action a when written, else the number of its term, else the action's defaul
 
 from __future__ import annotations
 
-from kfdqn.dsl.ast import Action, KnowledgeFile
+from kfdqn.dsl.ast import (
+    MEMBERSHIP_PARAMS,
+    Action,
+    And,
+    Antecedent,
+    Is,
+    KnowledgeFile,
+    MembershipFn,
+    Not,
+)
 
 
 def terms_of(tree: KnowledgeFile, action: Action | None) -> dict[str, float]:
@@ -56,3 +68,32 @@ def initial_theta(tree: KnowledgeFile, n_actions: int | None = None) -> list[lis
             row.append(0.0 if value is None else float(value))
         rows.append(row)
     return rows
+
+
+def bind_params(mf: MembershipFn) -> dict[str, float] | None:
+    """Parameters by name (positional, then keyword), or None when they do not fit."""
+    names = MEMBERSHIP_PARAMS.get(mf.kind)
+    if names is None:
+        return None
+    bound: dict[str, float] = {}
+    for i, p in enumerate(mf.params):
+        key = p.name.text if p.name is not None else (names[i] if i < len(names) else None)
+        if key is None or key not in names or key in bound:
+            return None
+        bound[key] = p.value.value
+    return bound if len(bound) == len(names) else None
+
+
+def condition_key(a: Antecedent) -> object:
+    """Equal for conditions that mean the same up to the order of AND / OR operands."""
+    if type(a) is And and all(type(o) is Is for o in a.operands):  # the common case, inlined
+        return (
+            "and",
+            frozenset(("is", o.input.text, o.set.text, o.hedges, o.negated) for o in a.operands),
+        )
+    if isinstance(a, Is):
+        return ("is", a.input.text, a.set.text, a.hedges, a.negated)
+    if isinstance(a, Not):
+        return ("not", condition_key(a.operand))
+    kind = "and" if isinstance(a, And) else "or"
+    return (kind, frozenset(condition_key(o) for o in a.operands))

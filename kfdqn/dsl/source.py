@@ -10,8 +10,12 @@ import bisect
 from dataclasses import dataclass
 
 from kfdqn.dsl.ast import Span
+from kfdqn.dsl.codes import declare
 
 BOM = "\ufeff"
+
+KFR005 = declare("KFR005", "error", "the file is not UTF-8 text")
+"""Bytes that `decode` cannot read (reported by `kfdqn.dsl.read_source`)."""
 
 
 class DecodeFailure(Exception):

@@ -24,7 +24,6 @@ diagnostics against `kfdqn.dsl.parse` after random edits.
 from __future__ import annotations
 
 import dataclasses
-import gc
 import re
 import zlib
 from dataclasses import dataclass
@@ -181,16 +180,10 @@ class Document:
         from kfdqn.dsl.analysis import check
 
         self.text, self.version = text, version
-        gc_was_enabled = gc.isenabled()
-        gc.disable()
-        try:
-            tree, diagnostics, pages = self._syntax(text)
-            if tree is not None:
-                diagnostics = diagnostics + self._remap(check(tree, self.filename), pages, tree)
-        finally:
-            if gc_was_enabled:
-                gc.enable()
-        self.diagnostics = apply_allowances(diagnostics, text)
+        tree, diagnostics, pages = self._syntax(text)
+        if tree is not None:
+            diagnostics = diagnostics + self._remap(check(tree, self.filename), pages, tree)
+        self.diagnostics = apply_allowances(diagnostics, text, self.filename)
         self.parsed = tree is not None
         if pages is not None:
             self.pages = pages

@@ -1,0 +1,313 @@
+"""Grammar productions → AST nodes: the Lark transformer of grammar/kfr.lark.
+
+One method per production (or alias) of the grammar, children in, node out, called by
+Lark's LALR parser as it reduces (`transformer=` at construction), so no parse tree is
+ever built. Spans come from the tokens each method receives.
+
+The few things a production can get wrong beyond the grammar (a malformed number, an
+integer that is not one, a second `default`, a condition nested too deeply) are
+recorded in the `ParseState` of the parse under way. That state lives in a context
+variable, set by `parser.parse_syntax` around each parse, so one Builder (bound into
+the one Lark parser) serves parses in any number of threads.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from collections.abc import Sequence
+from contextvars import ContextVar
+from typing import Any
+
+from kfdqn.dsl.ast import (
+    Abs,
+    Action,
+    And,
+    Consequent,
+    Feature,
+    Header,
+    Input,
+    Is,
+    KnowledgeFile,
+    MembershipFn,
+    Name,
+    Not,
+    Number,
+    ObsIndex,
+    ObsSlice,
+    Option,
+    Or,
+    OutputBlock,
+    OutputTerm,
+    Param,
+    Rule,
+    SetDef,
+    Span,
+)
+from kfdqn.dsl.codes import declare
+from kfdqn.dsl.diagnostics import Diagnostic, Note
+
+KFR003 = declare("KFR003", "error", "malformed number")
+KFR004 = declare("KFR004", "error", "expression nested too deeply")
+KFR006 = declare("KFR006", "error", "an integer (of at most 9 digits) is required here")
+KFR105 = declare("KFR105", "error", "duplicate name")
+
+MAX_NESTING = 100
+"""Deepest nesting of NOT / AND / OR / parentheses a condition may have. Deeper
+conditions are refused with KFR004 (the checks and the printer walk the tree
+recursively, and no person writes conditions this deep)."""
+
+_NUMBER_RE = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
+_INT_RE = re.compile(r"[+-]?[0-9]+\Z")
+
+
+class TooDeep(Exception):
+    """A condition nested more than MAX_NESTING levels: the parse stops there."""
+
+    def __init__(self, span: Span) -> None:
+        super().__init__("too deep")
+        self.span = span
+
+
+class ParseState:
+    """What one parse collects besides the tree: diagnostics, and the nesting depth of
+    each compound condition built so far (by id; `keep` holds the nodes so that no id
+    is reused while the parse runs)."""
+
+    def __init__(self, filename: str) -> None:
+        self.filename = filename
+        self.diagnostics: list[Diagnostic] = []
+        self.depth: dict[int, int] = {}
+        self.keep: list[Any] = []
+
+
+current: ContextVar[ParseState] = ContextVar("kfr_parse_state")
+
+
+def tok_span(tok: Any) -> Span:
+    """The span of a Lark token."""
+    return Span(tok.line, tok.column, tok.end_line, tok.end_column, tok.start_pos, tok.end_pos)
+
+
+def join(first: Span, last: Span) -> Span:
+    """From the start of `first` to the end of `last`."""
+    return Span(first.line, first.column, last.end_line, last.end_column, first.start, last.end)
+
+
+def _name(tok: Any) -> Name:
+    return Name(str(tok), tok_span(tok))
+
+
+def _error(code: str, message: str, span: Span, help: str | None = None) -> None:
+    state = current.get()
+    state.diagnostics.append(Diagnostic.make(code, message, span, state.filename, help))
+
+
+def _number(tok: Any) -> Number:
+    text = str(tok)
+    span = tok_span(tok)
+    if not _NUMBER_RE.match(text):
+        _error(KFR003, f"malformed number '{text}'", span,
+               "write a decimal like -0.25, 3 or 1.5e-3")  # fmt: skip
+        return Number(float("nan"), text, span)
+    return Number(float(text), text, span)
+
+
+def _int(tok: Any, what: str) -> int:
+    text = str(tok)
+    if _INT_RE.match(text) and len(text.lstrip("+-")) > 9:
+        _error(KFR006, f"{what} {text[:20]}… is too large", tok_span(tok),
+               "indices have at most 9 digits")  # fmt: skip
+        return 0
+    if not _INT_RE.match(text):
+        if _NUMBER_RE.match(text):
+            _error(KFR006, f"{what} must be an integer, not '{text}'", tok_span(tok))
+        else:
+            _error(KFR003, f"malformed number '{text}'", tok_span(tok))
+        return 0
+    return int(text)
+
+
+def _nested(node: Any, operands: Sequence[Any]) -> Any:
+    """Record the depth of a compound condition; TooDeep past MAX_NESTING."""
+    state = current.get()
+    depth = 1 + max(state.depth.get(id(o), 1) for o in operands)
+    if depth > MAX_NESTING:
+        raise TooDeep(node.span)
+    state.depth[id(node)] = depth
+    state.keep.append(node)
+    return node
+
+
+class Builder:
+    """The transformer: one method per production of grammar/kfr.lark."""
+
+    # ---------------------------------------------------------------- file
+    def start(self, c: list) -> KnowledgeFile:
+        return KnowledgeFile(tuple(c))
+
+    def header(self, c: list) -> Header:
+        # KNOWLEDGE NAME [FOR ENV_ID]
+        env = _name(c[3]) if len(c) > 2 else None
+        return Header(_name(c[1]), env, span=join(tok_span(c[0]), tok_span(c[-1])))
+
+    def option(self, c: list) -> Option:
+        # OPTION NAME NAME
+        return Option(_name(c[1]), _name(c[2]), span=join(tok_span(c[0]), tok_span(c[2])))
+
+    # ---------------------------------------------------------------- inputs
+    def input(self, c: list) -> Input:
+        # INPUT NAME expr IN NUMBER NUMBER RSQB LBRACE set_def* RBRACE
+        return Input(_name(c[1]), c[2], _number(c[4]), _number(c[5]), tuple(c[8:-1]),
+                     span=join(tok_span(c[0]), tok_span(c[-1])))  # fmt: skip
+
+    def obs_index(self, c: list) -> ObsIndex:
+        # OBS NUMBER RSQB
+        return ObsIndex(_int(c[1], "an observation index"), join(tok_span(c[0]), tok_span(c[2])))
+
+    def obs_slice(self, c: list) -> ObsSlice:
+        # OBS [NUMBER] COLON [NUMBER] RSQB
+        bounds: list[int | None] = [None, None]
+        slot = 0
+        for tok in c[1:-1]:
+            if tok.type == "COLON":
+                slot = 1
+            else:
+                bounds[slot] = _int(tok, "a slice bound")
+        return ObsSlice(bounds[0], bounds[1], join(tok_span(c[0]), tok_span(c[-1])))
+
+    def feature(self, c: list) -> Feature:
+        # (MIN | MAX | MEAN) LPAR obs_slice RPAR
+        return Feature(str(c[0]).lower(), c[2], join(tok_span(c[0]), tok_span(c[3])))  # type: ignore[arg-type]
+
+    def abs_expr(self, c: list) -> Abs:
+        # ABS LPAR expr RPAR
+        return Abs(c[2], join(tok_span(c[0]), tok_span(c[3])))
+
+    def set_def(self, c: list) -> SetDef:
+        # NAME [LEARNED] NAME LPAR param* RPAR
+        learned = c[1].type == "LEARNED"
+        kind_tok = c[2] if learned else c[1]
+        params = tuple(c[4:-1] if learned else c[3:-1])
+        mf = MembershipFn(
+            str(kind_tok).lower(),  # type: ignore[arg-type]  # unknown kinds: KFR007
+            params,
+            join(tok_span(kind_tok), tok_span(c[-1])),
+            tok_span(kind_tok),
+        )
+        return SetDef(_name(c[0]), mf, learned, span=join(tok_span(c[0]), mf.span))
+
+    def param(self, c: list) -> Param:
+        # NUMBER | NAME NUMBER
+        if len(c) == 1:
+            value = _number(c[0])
+            return Param(value, None, value.span)
+        value = _number(c[1])
+        return Param(value, _name(c[0]), join(tok_span(c[0]), value.span))
+
+    # ---------------------------------------------------------------- actions, output
+    def action(self, c: list) -> Action:
+        # ACTION NAME NUMBER [term_block]
+        index_span = tok_span(c[2])
+        index = _int(c[2], "an action index")
+        block = c[3] if len(c) > 3 else None
+        end = block.span if block is not None else index_span
+        return Action(_name(c[1]), index, block, span=join(tok_span(c[0]), end),
+                      index_span=index_span)  # fmt: skip
+
+    def output(self, c: list) -> OutputBlock:
+        # OUTPUT term_block
+        block: OutputBlock = c[1]
+        return dataclasses.replace(block, span=join(tok_span(c[0]), block.span))
+
+    def term_block(self, c: list) -> OutputBlock:
+        # LBRACE (term | default)* RBRACE
+        terms: list[OutputTerm] = []
+        default: Name | None = None
+        for entry in c[1:-1]:
+            if isinstance(entry, OutputTerm):
+                terms.append(entry)
+            elif default is None:
+                default = entry
+            else:
+                state = current.get()
+                state.diagnostics.append(
+                    Diagnostic.make(
+                        KFR105,
+                        "the default term is given twice",
+                        entry.span,
+                        state.filename,
+                        "keep one `default TERM` line",
+                        [Note("first given here", default.span)],
+                    )
+                )
+        return OutputBlock(tuple(terms), default, span=join(tok_span(c[0]), tok_span(c[-1])))
+
+    def term(self, c: list) -> OutputTerm:
+        # NAME NUMBER
+        value = _number(c[1])
+        return OutputTerm(_name(c[0]), value, span=join(tok_span(c[0]), value.span))
+
+    def default(self, c: list) -> Name:
+        # DEFAULT NAME: the Name spans only the term name
+        return _name(c[1])
+
+    # ---------------------------------------------------------------- rules
+    def rule(self, c: list) -> Rule:
+        # [rule_head] IF antecedent THEN consequents [WITH NUMBER]
+        name = None
+        first = None
+        if type(c[0]) is tuple:
+            name, first = c[0]
+            c = c[1:]
+        if first is None:
+            first = tok_span(c[0])
+        consequents: tuple[Consequent, ...] = c[3]
+        weight = _number(c[5]) if len(c) > 4 else None
+        last = weight.span if weight is not None else consequents[-1].span
+        return Rule(c[1], consequents, name, weight, span=join(first, last))
+
+    def rule_head(self, c: list) -> tuple[Name, Span]:
+        # RULE NAME COLON: the name, and where the rule starts
+        return _name(c[1]), tok_span(c[0])
+
+    def or_expr(self, c: list) -> Or:
+        return _nested(Or(tuple(c), join(c[0].span, c[-1].span)), c)
+
+    def and_expr(self, c: list) -> And:
+        return _nested(And(tuple(c), join(c[0].span, c[-1].span)), c)
+
+    def negation(self, c: list) -> Not:
+        # NOT not_expr
+        return _nested(Not(c[1], join(tok_span(c[0]), c[1].span)), [c[1]])
+
+    def paren(self, c: list) -> Any:
+        # LPAR or_expr RPAR: the inner node with the parentheses in its span
+        inner = c[1]
+        node = dataclasses.replace(inner, span=join(tok_span(c[0]), tok_span(c[2])))
+        state = current.get()
+        if id(inner) in state.depth:  # parentheses add no level of their own
+            state.depth[id(node)] = state.depth[id(inner)]
+            state.keep.append(node)
+        return node
+
+    def is_expr(self, c: list) -> Is:
+        # NAME IS [NOT] (VERY | SOMEWHAT)* NAME
+        negated = False
+        hedges: list[str] = []
+        for tok in c[2:-1]:
+            if tok.type == "NOT":
+                negated = True
+            else:
+                hedges.append(str(tok).lower())
+        return Is(_name(c[0]), _name(c[-1]), tuple(hedges), negated,  # type: ignore[arg-type]
+                  join(tok_span(c[0]), tok_span(c[-1])))  # fmt: skip
+
+    def consequents(self, c: list) -> tuple[Consequent, ...]:
+        return tuple(c)
+
+    def consequent(self, c: list) -> Consequent:
+        # NAME IS NAME [NUMBER]
+        value = _number(c[3]) if len(c) > 3 else None
+        last = value.span if value is not None else tok_span(c[2])
+        return Consequent(_name(c[0]), _name(c[2]), value, join(tok_span(c[0]), last))
