@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from kfdqn.config import TrainConfig, merge_config, read_toml
-from kfdqn.config.algorithms import ALGORITHMS, DEFAULT_ALGORITHM, needs_rules
+from kfdqn.config import TrainConfig, read_toml
+from kfdqn.config.algorithms import needs_rules
 from kfdqn.errors import UsageError
 from kfdqn.rundir import LEARNED_NAME, METRICS_NAME, SUMMARY_NAME, read_run_config
 
@@ -128,31 +128,17 @@ def compile(  # shadows the builtin only as `kfdqn.compile`, where it reads natu
 def _resolve_config(rules: Path | None, env: str | None, algo: str | None,
                     config: str | Path | Mapping[str, Any] | None, overrides: Mapping[str, Any],
                     episodes: int | None, seed: int | None, allow_import: bool) -> TrainConfig:
-    """The config `kfdqn train` would resolve: the env's defaults, then `config` (a TOML
-    file or a mapping), then `overrides`, then `episodes` / `seed`."""
-    from kfdqn.envs.trust import check_file_env
+    """The config `kfdqn train` would resolve (kfdqn.training.resolve): the env's
+    defaults, then `config` (a TOML file or a mapping), then `overrides`, then
+    `episodes` / `seed`."""
+    from kfdqn.training.resolve import Spelling, resolve_config
 
-    from_file = isinstance(config, str | Path)
-    file_values: dict[str, Any] = (read_toml(Path(config)) if from_file  # type: ignore[arg-type]
-                                   else dict(config or {}))
-    chosen = algo or overrides.get("algo") or file_values.get("algo") or DEFAULT_ALGORITHM
-    if chosen not in ALGORITHMS:
-        raise UsageError(f"unknown algorithm {chosen!r}", hint="one of " + ", ".join(ALGORITHMS))
-    env_id = env or overrides.get("env_id")
-    if env_id is None and file_values.get("env_id") is not None:
-        # An env named by a TOML file is data; a mapping is the caller's own words.
-        env_id = (check_file_env(str(file_values["env_id"]), str(config), allow_import)
-                  if from_file else file_values["env_id"])
-    if env_id is None and rules is not None:
-        from kfdqn.fuzzy.loading import rule_file_env
-
-        env_id = rule_file_env(rules, allow_import)[0]
-    if env_id is None:
-        raise UsageError("no env given", hint="pass env='CartPole-v1', or name it in the rule "
-                                              "file's header (`knowledge NAME for ENV`)")
-    if needs_rules(chosen) and rules is None:
-        raise UsageError(f"{chosen} needs a rule file", hint="pass rules='FILE.kfr'")
-    return merge_config(str(env_id), str(chosen), file_values, dict(overrides), episodes, seed)
+    config_file = Path(config) if isinstance(config, str | Path) else None
+    # An env named by a TOML file is data; a mapping is the caller's own words.
+    file_values = read_toml(config_file) if config_file is not None else dict(config or {})
+    return resolve_config(rules, env, algo, file_values, config_file, overrides, episodes,
+                          seed, allow_import,
+                          Spelling(env="env='CartPole-v1'", rules="rules='FILE.kfr'"))
 
 
 @dataclass

@@ -8,8 +8,8 @@ from typing import Annotated
 
 import typer
 
-from kfdqn.config import MAX_SEED, merge_config, parse_set_options, read_toml
-from kfdqn.config.algorithms import ALGORITHMS, DEFAULT_ALGORITHM, choices_text, needs_rules
+from kfdqn.config import MAX_SEED, parse_set_options, read_toml
+from kfdqn.config.algorithms import choices_text, needs_rules
 from kfdqn.errors import UsageError
 from kfdqn.rundir import CONFIG_NAME, METRICS_NAME, read_run_config
 
@@ -51,7 +51,7 @@ def register(app: typer.Typer) -> None:
         --seed. The run directory gets config.toml, rules.kfr, metrics.jsonl,
         checkpoints/ and summary.json."""
         from kfdqn.envs.trust import check_file_env
-        from kfdqn.fuzzy.loading import rule_file_env
+        from kfdqn.training.resolve import Spelling, resolve_config
         from kfdqn.training.run import default_run_dir
 
         if resume:
@@ -70,31 +70,13 @@ def register(app: typer.Typer) -> None:
             return
 
         file_values = read_toml(config_file) if config_file is not None else {}
-        overrides = parse_set_options(set_values or [])
-        chosen_algo = (algo or overrides.get("algo") or file_values.get("algo")
-                       or DEFAULT_ALGORITHM)
-        if chosen_algo not in ALGORITHMS:
-            raise UsageError(f"unknown algorithm {chosen_algo!r}",
-                             hint="one of " + ", ".join(ALGORITHMS))
         # --env and --set env_id are the user's own words; an env named by a file (the
         # --config TOML, the rule file's header) may not be code (kfdqn.envs.trust).
-        env_id = env or overrides.get("env_id")
-        if env_id is None and file_values.get("env_id") is not None:
-            env_id = check_file_env(str(file_values["env_id"]), str(config_file),
-                                    allow_import)
-        if env_id is None and rules is not None:
-            # Checks the whole file first; train() checks it against the env's spaces.
-            env_id = rule_file_env(rules, allow_import)[0]
-        if env_id is None:
-            raise UsageError("no env given",
-                             hint="pass --env ID, or name it in the rule file's header "
-                                  "(`knowledge NAME for ENV`)")
-        if needs_rules(chosen_algo) and rules is None:
-            raise UsageError(f"{chosen_algo} needs a rule file", hint="pass --rules FILE.kfr")
-        config = merge_config(str(env_id), str(chosen_algo), file_values, overrides,
-                              episodes, seed)
-        if rules is not None and not needs_rules(chosen_algo):
-            sys.stderr.write(f"note: {chosen_algo} does not use rules; {rules} is ignored\n")
+        config = resolve_config(rules, env, algo, file_values, config_file,
+                                parse_set_options(set_values or []), episodes, seed,
+                                allow_import, Spelling(env="--env ID", rules="--rules FILE.kfr"))
+        if rules is not None and not needs_rules(config.algo):
+            sys.stderr.write(f"note: {config.algo} does not use rules; {rules} is ignored\n")
             rules = None
         run_dir = out if out is not None else default_run_dir(config)
         summary = _train(config, rules, run_dir, resume=False, quiet=quiet,
