@@ -70,31 +70,38 @@ def _imported(module: str, is_package: bool, node: ast.Import | ast.ImportFrom,
     return found
 
 
-def _graph() -> dict[str, set[str]]:
+def _graphs() -> tuple[dict[str, set[str]], dict[str, set[str]]]:
+    """(every import, the imports inside functions): module → the kfdqn modules."""
     files = {_module_name(path): path for path in sorted(PACKAGE.rglob("*.py"))}
     known = set(files)
     graph: dict[str, set[str]] = {}
+    local: dict[str, set[str]] = {}
     for name, path in files.items():
         tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
-        graph[name] = {target for node in _run_imports(tree)
-                       for target in _imported(name, path.name == "__init__.py", node, known)
-                       if target != name}
-    return graph
+        graph[name], local[name] = set(), set()
+        for node, in_function in _run_imports(tree):
+            targets = set(_imported(name, path.name == "__init__.py", node, known)) - {name}
+            graph[name] |= targets
+            if in_function:
+                local[name] |= targets
+    return graph, local
 
 
-def _run_imports(node: ast.AST) -> list[ast.Import | ast.ImportFrom]:
-    """Every import statement below `node` that can run: at any depth, in functions
-    too, but not in the body of an `if TYPE_CHECKING:`."""
-    found: list[ast.Import | ast.ImportFrom] = []
+def _run_imports(node: ast.AST, in_function: bool = False
+                 ) -> list[tuple[ast.Import | ast.ImportFrom, bool]]:
+    """Every import statement below `node` that can run, with whether it is inside a
+    function: at any depth, but not in the body of an `if TYPE_CHECKING:`."""
+    found: list[tuple[ast.Import | ast.ImportFrom, bool]] = []
     for child in ast.iter_child_nodes(node):
         if isinstance(child, ast.If) and _is_type_checking(child):
             # the `else:` of `if TYPE_CHECKING:` runs; wrap it so that its own
             # statements are looked at, not only their children
-            found += _run_imports(ast.Module(body=child.orelse, type_ignores=[]))
+            found += _run_imports(ast.Module(body=child.orelse, type_ignores=[]), in_function)
             continue
         if isinstance(child, ast.Import | ast.ImportFrom):
-            found.append(child)
-        found += _run_imports(child)
+            found.append((child, in_function))
+        found += _run_imports(child, in_function or isinstance(
+            child, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda))
     return found
 
 
@@ -163,14 +170,34 @@ def _allowed() -> dict[str, set[str]]:
     return allowed
 
 
-GRAPH = _graph()
+GRAPH, LOCAL = _graphs()
 ROOMS = _rooms(GRAPH)
+
+# Where importing kfdqn code inside a function is deliberate, for start-up time
+# (docs/architecture.md, "Imports sit at the top of a module"): the CLI's command
+# bodies, the Python API and the facade, the lazy attributes of kfdqn.fuzzy and
+# kfdqn.deploy, and kfdqn.envs.trust's env lookup (gymnasium, only for a header that
+# names an env). The rooms of the other engineers at work on issue 18 and on
+# `kfdqn distill` are theirs to settle.
+LAZY_MODULES = ("kfdqn", "kfdqn.api", "kfdqn.fuzzy", "kfdqn.deploy", "kfdqn.envs.trust")
+LAZY_ROOMS = ("cli",)
+OTHERS_ROOMS = ("dsl", "lsp", "distill")
 
 
 def test_the_graph_sees_function_local_imports():
     # kfdqn.cli.train_cmd imports kfdqn.training.run inside the command, for start-up time.
+    assert "kfdqn.training.run" in LOCAL["kfdqn.cli.train_cmd"]
     assert "kfdqn.training.run" in GRAPH["kfdqn.cli.train_cmd"]
     assert "kfdqn.training.run" in GRAPH["kfdqn.training.evaluate"]
+    assert "kfdqn.training.run" not in LOCAL["kfdqn.training.evaluate"]
+
+
+def test_kfdqn_code_is_imported_inside_a_function_only_where_that_is_deliberate():
+    stray = sorted(f"{module} imports {target} inside a function"
+                   for module, targets in LOCAL.items() for target in targets
+                   if module not in LAZY_MODULES
+                   and _room(module) not in (*LAZY_ROOMS, *OTHERS_ROOMS))
+    assert stray == []
 
 
 def test_no_module_imports_itself_back():
