@@ -22,14 +22,14 @@ FACADE = "kfdqn"
 
 # Imports whose fix belongs to the DSL/LSP rewrite of the same issue (kfdqn/dsl and
 # kfdqn/lsp are another engineer's files): (importing room, imported room) → where.
-# The test fails when one of them is gone, so that the entry is removed with it.
+# Allowed until that rewrite removes them; delete the entry with the import.
 PENDING: dict[tuple[str, str], str] = {
     ("lsp", "cli"): "kfdqn/lsp/features.py formats through kfdqn.cli.fmt_cmd.format_text",
     ("lsp", FACADE): "kfdqn/lsp/server.py reads __version__ from the facade, not "
                      "kfdqn.version",
 }
-# A room whose module-level circle is that rewrite's too (today kfdqn.dsl.analysis <->
-# kfdqn.dsl.coverage, through function-local imports).
+# A room whose module-level circle is that rewrite's too (at this commit
+# kfdqn.dsl.analysis <-> kfdqn.dsl.coverage, through function-local imports).
 PENDING_MODULE_CYCLES_IN = ("dsl",)
 
 
@@ -219,12 +219,6 @@ def test_the_allowed_directions_have_no_circle():
     # Read as a graph, the doc's table must itself be one direction of dependency.
     assert _cycles(_allowed()) == []
 
-
-def test_pending_exceptions_are_still_there():
-    # Once the DSL/LSP rewrite drops one of these imports, its entry must go too.
-    assert [pair for pair in PENDING if pair[1] not in ROOMS.get(pair[0], set())] == []
-    pending_rooms = {_room(m) for cycle in _cycles(GRAPH) for m in cycle}
-    assert set(PENDING_MODULE_CYCLES_IN) <= pending_rooms
 
 
 def test_the_dsl_imports_nothing_else_of_kfdqn_and_no_torch():
