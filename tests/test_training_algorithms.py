@@ -114,12 +114,11 @@ def test_every_registered_algorithm_builds_the_agent_its_entry_says():
         agent = build_agent(config, 4, 2, np.random.default_rng(0), knowledge)
         assert type(agent) is AGENT_CLASSES[spec.agent] and isinstance(agent, Agent)
         assert (getattr(agent, "q_net", None) is not None) == spec.has_q_network, name
-    assert getattr(build_agent(small_config("double-dqn"), 4, 2, np.random.default_rng(0)),
-                   "double") is True
+    assert build_agent(small_config("double-dqn"), 4, 2, np.random.default_rng(0)).double is True
 
 
 def test_the_algorithm_choices_come_from_the_registry():
-    assert TRAINED_ALGOS == tuple(ALGORITHMS)
+    assert tuple(ALGORITHMS) == TRAINED_ALGOS
     assert parse_algos(",".join(ALGORITHMS)) == list(ALGORITHMS)
     config = default_config("CartPole-v0", "dqn")
     config.algo = "ppo"
