@@ -65,18 +65,24 @@ def test_returns_older_than_the_span_are_no_evidence_and_the_controller_is_tried
         trust.record("rules", episode, 100.0)
     assert trust.mean_return("q") is None and trust.mean_return("hybrid") is None
     assert trust.leader == "rules"  # q's old 500 no longer counts
-    assert trust.choose(np.random.default_rng(0)) == "q"  # stale: tried again, in order
+    assert trust.choose(np.random.default_rng(0)) == "hybrid"  # stale: tried again
 
 
-def test_a_tie_with_no_leader_goes_to_q_the_controller_that_can_improve():
+def test_a_tie_of_every_controller_goes_to_q_the_one_that_can_improve():
     trust = ControllerTrust(window=5, explore=0.1, span=50)
-    trust.record("rules", 0, -200.0)
-    trust.record("hybrid", 1, -100.0)
-    trust.record("q", 2, -200.0)
+    for episode, name in enumerate(("rules", "hybrid", "q")):
+        trust.record(name, episode, -200.0)  # e.g. wrong rules at MountainCar's floor
+    assert trust.leader == "q"
+    trust.record("rules", 3, -100.0)  # the rules' mean -150 beats the others' -200
+    assert trust.leader == "rules"
+
+
+def test_a_tie_of_two_goes_to_the_hybrid_before_q():
+    trust = ControllerTrust(window=5, explore=0.1, span=50)
+    for episode, (name, value) in enumerate((("rules", 180.0), ("q", 500.0),
+                                             ("hybrid", 500.0))):
+        trust.record(name, episode, value)  # e.g. CartPole-v1's cap
     assert trust.leader == "hybrid"
-    trust.record("hybrid", 3, -500.0)  # the hybrid falls behind; rules and q tie at -200
-    assert trust.mean_return("q") == trust.mean_return("rules") == -200.0
-    assert trust.leader == "q"  # the leader does not hold the tied mean: order decides
 
 
 def test_the_choice_among_a_subset_never_picks_a_controller_outside_it():
@@ -225,17 +231,3 @@ def test_the_guided_stage_lasts_while_the_rules_do_better_and_q_gets_its_share()
     paper.begin_episode(5)
     assert paper.controller == "rules" and paper.guided_end == 200
 
-
-def test_a_leader_keeps_the_lead_in_a_tie_and_loses_it_when_beaten():
-    trust = ControllerTrust(window=5, explore=0.1, span=50)
-    trust.record("q", 0, 300.0)
-    trust.record("hybrid", 1, 500.0)
-    trust.record("rules", 2, 200.0)
-    assert trust.leader == "hybrid"
-    trust.record("q", 3, 700.0)  # q's mean draws level with the hybrid's 500
-    assert trust.mean_return("q") == 500.0 and trust.leader == "hybrid"
-    trust.record("q", 4, 800.0)
-    assert trust.leader == "q"
-    copy = ControllerTrust(window=5, explore=0.1, span=50)
-    copy.load_state_dict(trust.state_dict())
-    assert copy.leader == "q"

@@ -17,10 +17,10 @@ is tried once before the choice begins and none is judged on stale evidence: Q
 improves while the rules lead, and its old episodes must not hold it back.
 This is per-episode policy reuse (Fernández & Veloso, 2006) with a greedy choice: the
 rules get the episodes while they earn them, and lose them to Q as soon as Q's
-episodes go better. The lead changes hands only when another controller's mean is
-strictly higher: where two controllers tie at the env's cap (CartPole's 500), the one
-that got there first keeps the episodes, and a DQN that would collapse after reaching
-the cap is not handed the lead for drawing level.
+episodes go better. When every controller has the same mean (wrong rules on
+MountainCar or Acrobot: −200 or −500 whatever is tried) nothing has shown the rules to
+be worth following, and Q leads: it must get the episodes it needs to find the first
+success, as a DQN would.
 
 The leader is also the deployed agent: `kfdqn eval`'s `agent` policy acts as the
 leader does, without exploration. The written rules stay one of the candidates however
@@ -37,13 +37,11 @@ from typing import Any
 
 import numpy as np
 
-CONTROLLERS: tuple[str, ...] = ("q", "hybrid", "rules")
-"""Every controller, in the order that breaks a tie of mean returns when no leader
-holds the tied mean: Q first, then the hybrid, then the rules alone. A tie is no
-evidence for the rules, and the learner is the one that can improve: where every
-controller scores the env's floor (wrong rules on MountainCar or Acrobot: −200 or −500
-whatever is tried), Q must get the episodes it needs to find the first success, as a
-DQN would."""
+CONTROLLERS: tuple[str, ...] = ("hybrid", "q", "rules")
+"""Every controller, in the order that breaks a tie of mean returns between some of
+them: the hybrid first (the paper's agent: where it and Q tie at CartPole's cap, the
+rules steady it), then Q, then the rules alone. A tie of all of them goes to Q
+(`ControllerTrust._best`)."""
 
 
 class ControllerTrust:
@@ -63,8 +61,6 @@ class ControllerTrust:
         self.returns: dict[str, deque[tuple[int, float]]] = {
             name: deque(maxlen=window) for name in controllers}
         self.last_episode = -1
-        # The leader since the last record: it keeps the lead in a tie.
-        self.incumbent: str | None = None
 
     def _fresh(self, controller: str) -> list[float]:
         oldest = self.last_episode - self.span
@@ -76,23 +72,23 @@ class ControllerTrust:
         return sum(fresh) / len(fresh) if fresh else None
 
     def _best(self, candidates: tuple[str, ...]) -> str | None:
-        """The candidate with the highest mean of fresh returns: the incumbent when it
-        holds that mean, else the first such in `controllers` order; None while no
-        candidate has a fresh return."""
+        """The candidate with the highest mean of fresh returns, ties in `controllers`
+        order, except that Q leads when two or more candidates have played and all have
+        the same mean; None while no candidate has a fresh return."""
         means = {name: self.mean_return(name) for name in candidates}
         played = [name for name in candidates if means[name] is not None]
         if not played:
             return None
-        best = max(means[name] for name in played)
-        if self.incumbent in played and means[self.incumbent] == best:
-            return self.incumbent
-        return next(name for name in played if means[name] == best)
+        if "q" in played and len(played) > 1 and len({means[name] for name in played}) == 1:
+            return "q"
+        return max(played, key=lambda name: means[name])
 
     @property
     def leader(self) -> str:
-        """The controller with the highest mean of fresh returns, the previous leader
-        keeping a tie (see `_best`); the first controller while none has any."""
-        return self.controllers[0] if self.incumbent is None else self.incumbent
+        """The controller with the highest mean of fresh returns (see `_best`); the
+        first controller while none has any."""
+        best = self._best(self.controllers)
+        return self.controllers[0] if best is None else best
 
     def choose(self, rng: np.random.Generator, among: tuple[str, ...] | None = None) -> str:
         """The controller of the next episode, from `among` (default: every one): one
@@ -114,10 +110,9 @@ class ControllerTrust:
     def record(self, controller: str, episode: int, episode_return: float) -> None:
         self.returns[controller].append((int(episode), float(episode_return)))
         self.last_episode = max(self.last_episode, int(episode))
-        self.incumbent = self._best(self.controllers)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"last_episode": self.last_episode, "incumbent": self.incumbent,
+        return {"last_episode": self.last_episode,
                 "returns": {name: [list(item) for item in values]
                             for name, values in self.returns.items()}}
 
@@ -127,8 +122,3 @@ class ControllerTrust:
             self.returns[name] = deque(
                 ((int(episode), float(value)) for episode, value in state["returns"][name]),
                 maxlen=self.window)
-        self.incumbent = None
-        incumbent = state.get("incumbent", self._best(self.controllers))
-        if incumbent is not None and incumbent not in self.controllers:
-            raise ValueError(f"unknown controller {incumbent!r} in the trust state")
-        self.incumbent = incumbent
