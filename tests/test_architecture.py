@@ -20,19 +20,6 @@ PACKAGE = ROOT / "kfdqn"
 DOC = ROOT / "docs" / "architecture.md"
 FACADE = "kfdqn"
 
-# Imports whose fix belongs to the DSL/LSP rewrite of the same issue (kfdqn/dsl and
-# kfdqn/lsp are another engineer's files): (importing room, imported room) → where.
-# Allowed until that rewrite removes them; delete the entry with the import.
-PENDING: dict[tuple[str, str], str] = {
-    ("lsp", "cli"): "kfdqn/lsp/features.py formats through kfdqn.cli.fmt_cmd.format_text",
-    ("lsp", FACADE): "kfdqn/lsp/server.py reads __version__ from the facade, not "
-                     "kfdqn.version",
-}
-# A room whose module-level circle is that rewrite's too (at this commit
-# kfdqn.dsl.analysis <-> kfdqn.dsl.coverage, through function-local imports).
-PENDING_MODULE_CYCLES_IN = ("dsl",)
-
-
 def _module_name(path: Path) -> str:
     parts = list(path.relative_to(ROOT).with_suffix("").parts)
     if parts[-1] == "__init__":
@@ -201,9 +188,7 @@ def test_kfdqn_code_is_imported_inside_a_function_only_where_that_is_deliberate(
 
 
 def test_no_module_imports_itself_back():
-    cycles = [cycle for cycle in _cycles(GRAPH)
-              if not all(_room(m) in PENDING_MODULE_CYCLES_IN for m in cycle)]
-    assert cycles == []
+    assert _cycles(GRAPH) == []
 
 
 def test_rooms_import_only_what_the_architecture_doc_allows():
@@ -211,7 +196,7 @@ def test_rooms_import_only_what_the_architecture_doc_allows():
     assert set(ROOMS) <= set(allowed), f"rooms missing from {DOC.name}: " \
         f"{sorted(set(ROOMS) - set(allowed))}"
     wrong = sorted((room, target) for room, targets in ROOMS.items() for target in targets
-                   if target not in allowed[room] and (room, target) not in PENDING)
+                   if target not in allowed[room])
     assert wrong == []
 
 

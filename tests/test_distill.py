@@ -13,10 +13,10 @@ import pytest
 
 import kfdqn
 from kfdqn.cli.app import main
-from kfdqn.cli.fmt_cmd import format_text
 from kfdqn.distill.induce import Chosen, Favour, Selection, owes, prune, select_rules
 from kfdqn.distill.render import BEGIN_MARK, END_MARK, FLAG_PREFIX, Flag, render
 from kfdqn.dsl import loads
+from kfdqn.dsl.formatting import format_text
 from kfdqn.dsl.parser import parse_syntax
 
 ROOT = Path(__file__).resolve().parent.parent

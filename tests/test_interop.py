@@ -18,8 +18,8 @@ import torch
 fl = pytest.importorskip("fuzzylite")
 
 from kfdqn.cli.app import main  # noqa: E402
-from kfdqn.cli.fmt_cmd import format_text  # noqa: E402
 from kfdqn.dsl import load_file, loads  # noqa: E402
+from kfdqn.dsl.formatting import format_text  # noqa: E402
 from kfdqn.fuzzy import compile_knowledge  # noqa: E402
 from kfdqn.interop import (  # noqa: E402
     ConversionError,

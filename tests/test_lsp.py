@@ -379,7 +379,7 @@ def test_the_outline_and_formatting():
     features, doc, index = _features()
     names = [s.name for s in features.symbols(index)]
     assert names == ["t", "x", "y", "a", "b", "output", "r1", "#1"]
-    from kfdqn.cli.fmt_cmd import format_text
+    from kfdqn.dsl.formatting import format_text
 
     assert features.formatted(doc) == format_text(LEARNED, "t.kfr")[0]
     doc.update("IF x IS")

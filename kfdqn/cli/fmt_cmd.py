@@ -17,26 +17,7 @@ from typing import Annotated
 import typer
 
 from kfdqn.atomic import ReadOnlyFileError, atomic_write_text
-from kfdqn.errors import KfdqnError, UnreadableFileError
-
-
-def format_text(text: str, filename: str):
-    """(new text, diagnostics): new text is None when the file does not parse."""
-    from kfdqn.dsl.parser import parse_syntax
-    from kfdqn.dsl.printer import dumps
-
-    tree, diagnostics = parse_syntax(text, filename)
-    if tree is None:
-        return None, diagnostics
-    new = dumps(tree)
-    again, _ = parse_syntax(new, filename)
-    if again != tree:  # a printer bug must never change what a file means
-        raise KfdqnError(
-            f"{filename}: formatting would change the file's meaning; left unchanged",
-            "please report this as a bug, with the file",
-        )
-    return new, []
-
+from kfdqn.errors import UnreadableFileError
 
 
 def fmt(
@@ -50,6 +31,7 @@ def fmt(
     """Rewrite .kfr files in the canonical layout, comments kept."""
     from kfdqn.dsl import read_source
     from kfdqn.dsl.diagnostics import render_text
+    from kfdqn.dsl.formatting import format_text
 
     unreadable = failed = changed = unwritable = 0
     for path in paths:

@@ -427,7 +427,7 @@ def symbols(index: Index) -> list[Symbol]:
 
 def formatted(doc: Document) -> str | None:
     """The text `kfdqn fmt` would write, or None when it does not parse."""
-    from kfdqn.cli.fmt_cmd import format_text
+    from kfdqn.dsl.formatting import format_text
     from kfdqn.dsl.source import strip_bom
 
     new, _ = format_text(doc.text, doc.filename)

@@ -18,6 +18,7 @@ from kfdqn.dsl import ast
 from kfdqn.dsl.diagnostics import Diagnostic
 from kfdqn.lsp import features
 from kfdqn.lsp.document import Document
+from kfdqn.version import __version__
 
 NAME = "kfdqn"
 _SYMBOL_KINDS = {
@@ -56,8 +57,6 @@ def _column(line: str, character: int) -> int:
 
 class KfrServer(LanguageServer):
     def __init__(self) -> None:
-        from kfdqn import __version__
-
         super().__init__(NAME, __version__)
         self.documents: dict[str, Document] = {}
         self.indexes: dict[str, tuple[int, features.Index]] = {}
