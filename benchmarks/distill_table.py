@@ -11,6 +11,7 @@ interpolation) over the seeds; each target is stated as met or not with its figu
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import statistics
 import subprocess
@@ -19,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from kfdqn.atomic import atomic_write_json, atomic_write_text
+from kfdqn.atomic import atomic_write_bytes, atomic_write_json, atomic_write_text
 
 MODES = {"plain": "file's own inputs", "new": "--new-inputs"}
 WINDOW = 10
@@ -87,6 +88,30 @@ def _reaches(returns: list[float], target: float, window: int = WINDOW) -> int |
     return None
 
 
+RAW_FILES = ("distill-{m}.json", "distilled-{m}.kfr", "diff-{m}.txt", "lint-{m}.txt",
+             "play-{m}.json", "fmt-diff-{m}.json", "eval-first.json", "eval-second.json")
+"""Each seed's files copied beside the table (and each training's config, summary and
+gzipped metrics)."""
+
+
+def copy_raw(runs: Path, out: Path, case: str, seed: str) -> None:
+    source, target = runs / case / f"s{seed}", out / "runs" / case / f"s{seed}"
+    target.mkdir(parents=True, exist_ok=True)
+    for pattern in RAW_FILES:
+        for mode in MODES:
+            name = pattern.format(m=mode)
+            if (source / name).is_file():
+                atomic_write_bytes(target / name, (source / name).read_bytes())
+    for training in ("first", "second"):
+        if not (source / training / "summary.json").is_file():
+            continue
+        (target / training).mkdir(exist_ok=True)
+        for name in ("config.toml", "summary.json", "rules.kfr"):
+            atomic_write_bytes(target / training / name, (source / training / name).read_bytes())
+        data = (source / training / "metrics.jsonl").read_bytes()
+        atomic_write_bytes(target / training / "metrics.jsonl.gz", gzip.compress(data, mtime=0))
+
+
 def _median_iqr(values: list[float]) -> str:
     if not values:
         return "–"
@@ -121,6 +146,7 @@ def main() -> None:
     parser.add_argument("cases", nargs="+")
     args = parser.parse_args()
     seeds = args.seeds.split()
+    args.out.mkdir(parents=True, exist_ok=True)
     raw: dict[str, Any] = {"seeds": seeds, "cases": {}}
     lines = ["# kfdqn distill: the benchmark", "",
              f"Seeds {', '.join(seeds)}; medians with the interquartile range in brackets. "
@@ -151,6 +177,9 @@ def main() -> None:
                 f"{statistics.median(flagged):g} (min {min(flagged)}) | "
                 f"{_median_max(values('seconds'))}, {_median_max(values('cpu_seconds'))} | "
                 f"{checks} of {len(got)} |")
+        for seed in seeds:
+            if (args.runs / case / f"s{seed}").is_dir():
+                copy_raw(args.runs, args.out, case, seed)
         seconds = {s: _second_row(args.runs / case / f"s{s}") for s in seeds}
         seconds = {s: r for s, r in seconds.items() if r is not None}
         if seconds:
@@ -170,7 +199,6 @@ def main() -> None:
     raw["commit"] = _commit()
     lines += ["", f"Table written at commit {raw['commit']} (see README.md for the commits "
               "the runs came from).", ""]
-    args.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out / "results.md", "\n".join(lines))
     atomic_write_json(args.out / "raw.json", raw)
     print(args.out / "results.md")
