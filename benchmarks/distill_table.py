@@ -95,7 +95,7 @@ gzipped metrics)."""
 
 
 def copy_raw(runs: Path, out: Path, case: str, seed: str) -> None:
-    source, target = runs / case / f"s{seed}", out / "runs" / case / f"s{seed}"
+    source, target = runs / case / f"s{seed}", out / "per-seed" / case / f"s{seed}"
     target.mkdir(parents=True, exist_ok=True)
     for pattern in RAW_FILES:
         for mode in MODES:
