@@ -10,12 +10,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 import kfdqn
 from kfdqn.cli.app import main
 from kfdqn.distill.induce import Chosen, Favour, Selection, owes, prune, select_rules
 from kfdqn.distill.render import BEGIN_MARK, END_MARK, FLAG_PREFIX, Flag, render
-from kfdqn.dsl import loads
+from kfdqn.distill.suggest import suggest_inputs
+from kfdqn.dsl import ast, loads
 from kfdqn.dsl.formatting import format_text
 from kfdqn.dsl.parser import parse_syntax
 
@@ -79,7 +81,13 @@ def test_distilled_file_lints_clean_keeps_the_users_rules_and_formats(runs, capf
         line in lines for line in exported.splitlines())
     assert [r.name.text for r in loads(text).rules][:2] == ["falling_left", "falling_right"]
     assert BEGIN_MARK in text and END_MARK in text
-    assert "rule distilled_1:" in text and "# support " in text and "agreement" in text
+    # how many rules a 4-episode agent teaches depends on the agent; each one is named
+    # and carries its support and agreement
+    new_rules = [r for r in loads(text).rules if r.name.text.startswith("distilled_")]
+    assert all(r.trailing_comment.startswith("# support ") and "agreement" in r.trailing_comment
+               for r in new_rules)
+    if not new_rules:
+        assert "No rule over this file's inputs and sets raised the fidelity" in text
     assert kfdqn.lint(out, "CartPole-v1") == []
     # fmt: the canonical text means the same, and fmt of that is a fixed point
     formatted, problems = format_text(text, str(out))
@@ -90,23 +98,34 @@ def test_distilled_file_lints_clean_keeps_the_users_rules_and_formats(runs, capf
 
     code, diff, _ = (main(["diff", str(PARTIAL), str(out)]), *capfd.readouterr())
     assert code == 0
-    assert "distilled_1" in diff and "added" in diff
+    assert f"{len(new_rules)} added" in diff
+    assert all(r.name.text in diff for r in new_rules)
 
 
-def test_new_inputs_are_marked_suggested_and_read_unread_indices(runs, capfd, tmp_path):
-    out = tmp_path / "d.kfr"
-    code, _, err = _distill(capfd, runs["kf"], "--new-inputs", "--out", out, *SMALL)
-    assert code == 0, err
-    tree = loads(out.read_text(encoding="utf-8"))
-    new = [i for i in tree.inputs if i.name.text != "pole_velocity"]
-    assert new, "a 4-value observation read at one index leaves three to suggest"
-    for item in new:
-        assert item.expr.index in (0, 1, 2)  # obs[3] is the file's own input
+def test_suggested_inputs_read_unread_indices_with_a_strong_partition():
+    # the file reads obs[3]; the action follows obs[2], so obs_2 is suggested first
+    rng = np.random.default_rng(0)
+    states = rng.normal(size=(3000, 4)).astype(np.float32)
+    labels = (states[:, 2] > 0.1).astype(np.int64)
+    tree = loads(PARTIAL.read_text(encoding="utf-8"))
+    inputs = suggest_inputs(tree, states, labels, limit=2, n_sets=5)
+    assert [i.name.text for i in inputs] == ["obs_2", inputs[1].name.text]
+    assert {i.expr.index for i in inputs} <= {0, 1, 2}
+    for item in inputs:
         assert any("suggested by kfdqn distill" in c for c in item.comments)
-    rules_read = {c.input.text for r in tree.rules for c in
-                  (r.antecedent.operands if hasattr(r.antecedent, "operands")
-                   else (r.antecedent,))}
-    assert {i.name.text for i in new} <= rules_read  # no suggested input is left unused
+        assert [s.name.text for s in item.sets] == ["very_low", "low", "middle", "high",
+                                                     "very_high"]
+    # the memberships of each suggested input add up to 1 over its universe
+    with_inputs = ast.KnowledgeFile(tuple(tree.items) + tuple(inputs))
+    module = kfdqn.compile(with_inputs, n_actions=2)
+    probe = rng.uniform(-2, 2, size=(500, 4)).astype(np.float32)
+    mu = module.memberships(torch.from_numpy(probe)).numpy()
+    names = module.set_names
+    for item in inputs:
+        columns = [k for k, (i, _) in enumerate(names) if i == item.name.text]
+        inside = (probe[:, item.expr.index] >= item.lo.value) & (
+            probe[:, item.expr.index] <= item.hi.value)
+        assert np.allclose(mu[inside][:, columns].sum(axis=1), 1.0, atol=1e-5)
 
 
 def test_same_seed_same_file_and_report(runs, capfd, tmp_path):
@@ -164,7 +183,15 @@ def test_vocabulary_distils_a_dqn_run(runs, capfd, tmp_path):
     assert report["returns"]["written"] is None  # a file of words has no rules to play
     assert report["rules"]["new"] >= 1
     assert kfdqn.lint(out, "CartPole-v1") == []
-    assert out.read_text(encoding="utf-8").startswith(VOCABULARY)
+    text = out.read_text(encoding="utf-8")
+    assert text.startswith(VOCABULARY)
+    # a file of words gets a rule for every set and every action
+    assert "rule distilled_1:" in text and "# support " in text
+    rules = loads(text).rules
+    assert {r.antecedent.set.text for r in rules if isinstance(r.antecedent, ast.Is)} | {
+        o.set.text for r in rules if isinstance(r.antecedent, ast.And)
+        for o in r.antecedent.operands} == {"left", "right"}
+    assert {c.action.text for r in rules for c in r.consequents} == {"push_left", "push_right"}
 
 
 @pytest.mark.parametrize("case, code, words", [
