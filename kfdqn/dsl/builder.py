@@ -95,7 +95,13 @@ def join(first: Span, last: Span) -> Span:
 
 
 def _name(tok: Any) -> Name:
-    return Name(str(tok), tok_span(tok))
+    # `tok.value` is the matched text as a plain str: no copy of it is made
+    return Name(tok.value, tok_span(tok))
+
+
+def _name_at(tok: Any, span: Span) -> Name:
+    """A Name whose span the caller has made already (it joins it into its own)."""
+    return Name(tok.value, span)
 
 
 def _error(code: str, message: str, span: Span, help: str | None = None) -> None:
@@ -104,7 +110,7 @@ def _error(code: str, message: str, span: Span, help: str | None = None) -> None
 
 
 def _number(tok: Any) -> Number:
-    text = str(tok)
+    text = tok.value
     span = tok_span(tok)
     if not _NUMBER_RE.match(text):
         _error(KFR003, f"malformed number '{text}'", span,
@@ -114,7 +120,7 @@ def _number(tok: Any) -> Number:
 
 
 def _int(tok: Any, what: str) -> int:
-    text = str(tok)
+    text = tok.value
     if _INT_RE.match(text) and len(text.lstrip("+-")) > 9:
         _error(KFR006, f"{what} {text[:20]}… is too large", tok_span(tok),
                "indices have at most 9 digits")  # fmt: skip
@@ -148,12 +154,15 @@ class Builder:
 
     def header(self, c: list) -> Header:
         # KNOWLEDGE NAME [FOR ENV_ID]
+        name = _name(c[1])
         env = _name(c[3]) if len(c) > 2 else None
-        return Header(_name(c[1]), env, span=join(tok_span(c[0]), tok_span(c[-1])))
+        last = env.span if env is not None else name.span
+        return Header(name, env, span=join(tok_span(c[0]), last))
 
     def option(self, c: list) -> Option:
         # OPTION NAME NAME
-        return Option(_name(c[1]), _name(c[2]), span=join(tok_span(c[0]), tok_span(c[2])))
+        value = _name(c[2])
+        return Option(_name(c[1]), value, span=join(tok_span(c[0]), value.span))
 
     # ---------------------------------------------------------------- inputs
     def input(self, c: list) -> Input:
@@ -178,7 +187,7 @@ class Builder:
 
     def feature(self, c: list) -> Feature:
         # (MIN | MAX | MEAN) LPAR obs_slice RPAR
-        return Feature(str(c[0]).lower(), c[2], join(tok_span(c[0]), tok_span(c[3])))  # type: ignore[arg-type]
+        return Feature(c[0].value.lower(), c[2], join(tok_span(c[0]), tok_span(c[3])))  # type: ignore[arg-type]
 
     def abs_expr(self, c: list) -> Abs:
         # ABS LPAR expr RPAR
@@ -189,21 +198,24 @@ class Builder:
         learned = c[1].type == "LEARNED"
         kind_tok = c[2] if learned else c[1]
         params = tuple(c[4:-1] if learned else c[3:-1])
+        kind_span = tok_span(kind_tok)
         mf = MembershipFn(
-            str(kind_tok).lower(),  # type: ignore[arg-type]  # unknown kinds: KFR007
+            kind_tok.value.lower(),  # type: ignore[arg-type]  # unknown kinds: KFR007
             params,
-            join(tok_span(kind_tok), tok_span(c[-1])),
-            tok_span(kind_tok),
+            join(kind_span, tok_span(c[-1])),
+            kind_span,
         )
-        return SetDef(_name(c[0]), mf, learned, span=join(tok_span(c[0]), mf.span))
+        name = _name(c[0])
+        return SetDef(name, mf, learned, span=join(name.span, mf.span))
 
     def param(self, c: list) -> Param:
         # NUMBER | NAME NUMBER
         if len(c) == 1:
             value = _number(c[0])
             return Param(value, None, value.span)
+        name = _name(c[0])
         value = _number(c[1])
-        return Param(value, _name(c[0]), join(tok_span(c[0]), value.span))
+        return Param(value, name, join(name.span, value.span))
 
     # ---------------------------------------------------------------- actions, output
     def action(self, c: list) -> Action:
@@ -245,8 +257,9 @@ class Builder:
 
     def term(self, c: list) -> OutputTerm:
         # NAME NUMBER
+        name = _name(c[0])
         value = _number(c[1])
-        return OutputTerm(_name(c[0]), value, span=join(tok_span(c[0]), value.span))
+        return OutputTerm(name, value, span=join(name.span, value.span))
 
     def default(self, c: list) -> Name:
         # DEFAULT NAME: the Name spans only the term name
@@ -294,20 +307,26 @@ class Builder:
     def is_expr(self, c: list) -> Is:
         # NAME IS [NOT] (VERY | SOMEWHAT)* NAME
         negated = False
-        hedges: list[str] = []
-        for tok in c[2:-1]:
-            if tok.type == "NOT":
-                negated = True
-            else:
-                hedges.append(str(tok).lower())
-        return Is(_name(c[0]), _name(c[-1]), tuple(hedges), negated,  # type: ignore[arg-type]
-                  join(tok_span(c[0]), tok_span(c[-1])))  # fmt: skip
+        hedges: tuple[str, ...] = ()
+        if len(c) > 3:
+            words = []
+            for tok in c[2:-1]:
+                if tok.type == "NOT":
+                    negated = True
+                else:
+                    words.append(tok.value.lower())
+            hedges = tuple(words)
+        first, last = tok_span(c[0]), tok_span(c[-1])
+        return Is(_name_at(c[0], first), _name_at(c[-1], last), hedges, negated,  # type: ignore[arg-type]
+                  join(first, last))  # fmt: skip
 
     def consequents(self, c: list) -> tuple[Consequent, ...]:
         return tuple(c)
 
     def consequent(self, c: list) -> Consequent:
         # NAME IS NAME [NUMBER]
+        action = _name(c[0])
+        term = _name(c[2])
         value = _number(c[3]) if len(c) > 3 else None
-        last = value.span if value is not None else tok_span(c[2])
-        return Consequent(_name(c[0]), _name(c[2]), value, join(tok_span(c[0]), last))
+        last = value.span if value is not None else term.span
+        return Consequent(action, term, value, join(action.span, last))

@@ -1,4 +1,5 @@
-"""Text → AST, the one way: Lark's LALR parser over grammar/kfr.lark, with the
+"""Text → AST, the one way: Lark's LALR parser over grammar/kfr.lark, its tokens read by
+`lexer.KfrLexer` (Lark's contextual lexing, from the same terminals), with the
 transformer of `builder.py` called as it reduces (no parse tree is built).
 
 The parser is built once per process (its analysed grammar cached per user between
@@ -13,6 +14,7 @@ returns the tree (or None) and the diagnostics.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import hashlib
 import os
 from functools import lru_cache
@@ -26,6 +28,7 @@ from kfdqn.dsl.builder import KFR004, MAX_NESTING, Builder, ParseState, TooDeep
 from kfdqn.dsl.comments import attach_comments
 from kfdqn.dsl.diagnostics import Diagnostic
 from kfdqn.dsl.grammar import grammar_text
+from kfdqn.dsl.lexer import KfrLexer
 from kfdqn.dsl.recovery import more_syntax_errors, syntax_diagnostic
 from kfdqn.dsl.source import LineIndex, strip_bom
 
@@ -52,15 +55,21 @@ def _cache_file() -> str | None:
 def _parser() -> lark.Lark:
     options = dict(
         parser="lalr",
-        lexer="contextual",
+        lexer=KfrLexer,
         transformer=Builder(),
         maybe_placeholders=False,
     )
     cache = _cache_file()
     try:
-        return lark.Lark(grammar_text(), cache=cache or False, **options)
+        parser = lark.Lark(grammar_text(), cache=cache or False, **options)
     except Exception:  # a stale or broken cache file: analyse the grammar afresh
-        return lark.Lark(grammar_text(), **options)
+        parser = lark.Lark(grammar_text(), **options)
+    # What exists now (the modules loaded so far and this parser's tables) lives as long
+    # as the process; frozen, it is left out of the full collections that a large
+    # file's tree sets off, each of which would otherwise walk all of it again (on the
+    # 10,000-rule lint: one full collection fewer, and each smaller by ~36k objects).
+    gc.freeze()
+    return parser
 
 
 def _too_deep(span: Span, filename: str) -> Diagnostic:
