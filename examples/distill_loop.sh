@@ -5,7 +5,9 @@
 #   examples/distill_loop.sh [WORK_DIR]        (default: runs/distill-loop; must not exist)
 #
 # EPISODES (default 300) sets the first training's length; the second trains half as
-# long. KFDQN names the command (default: kfdqn on PATH). About 5 minutes on two cores.
+# long. KFDQN names the command (default: kfdqn on PATH). The benchmark's 300-episode
+# CartPole-v1 trainings took 33-210 s each on two shared cores
+# (benchmarks/results/distill/first-training-times.txt); distill a few seconds.
 set -euo pipefail
 KFDQN="${KFDQN:-kfdqn}"
 EPISODES="${EPISODES:-300}"
