@@ -106,8 +106,7 @@ def test_hybrid_action_is_eq_16():
 
 
 def test_hyas_in_the_agent_both_stages():
-    # The paper's agent: the knowledge plays every stage-1 episode, the hybrid stage 2.
-    agent, knowledge = make_agent(guided_episodes=3, preset="paper")
+    agent, knowledge = make_agent(guided_episodes=3)
     obs = random_obs(200, seed=2)
     with torch.no_grad():
         af = knowledge.greedy_action(torch.from_numpy(obs)).numpy()

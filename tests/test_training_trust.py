@@ -68,30 +68,23 @@ def test_returns_older_than_the_span_are_no_evidence_and_the_controller_is_tried
     assert trust.choose(np.random.default_rng(0)) == "hybrid"  # stale: tried again
 
 
-def test_a_tie_of_every_controller_goes_to_q_the_one_that_can_improve():
+def test_when_nothing_has_worked_yet_q_leads():
     trust = ControllerTrust(window=5, explore=0.1, span=50)
     for episode, name in enumerate(("rules", "hybrid", "q")):
         trust.record(name, episode, -200.0)  # e.g. wrong rules at MountainCar's floor
-    assert trust.leader == "q"
-    trust.record("rules", 3, -100.0)  # the rules' mean -150 beats the others' -200
-    assert trust.leader == "rules"
+    assert trust.uninformative and trust.leader == "q"
+    trust.record("q", 3, -150.0)  # Q's first success: Q leads on the evidence now
+    assert not trust.uninformative and trust.leader == "q"
+    trust.record("q", 4, -250.0)  # a worse episode: -200 is no longer the run's lowest
+    assert not trust.uninformative and trust.leader == "hybrid"  # all tie at -200
 
 
-def test_a_tie_of_two_goes_to_the_hybrid_before_q():
-    trust = ControllerTrust(window=5, explore=0.1, span=50)
-    for episode, (name, value) in enumerate((("rules", 180.0), ("q", 500.0),
-                                             ("hybrid", 500.0))):
-        trust.record(name, episode, value)  # e.g. CartPole-v1's cap
-    assert trust.leader == "hybrid"
-
-
-def test_the_choice_among_a_subset_never_picks_a_controller_outside_it():
-    trust = ControllerTrust(window=5, explore=0.5, span=50)
-    for episode, (name, value) in enumerate((("hybrid", 90.0), ("q", 1.0), ("rules", 5.0))):
-        trust.record(name, episode, value)
-    rng = np.random.default_rng(3)
-    draws = {trust.choose(rng, among=("q", "rules")) for _ in range(200)}
-    assert draws == {"q", "rules"}
+def test_a_tie_at_a_cap_after_worse_episodes_keeps_the_usual_order():
+    trust = ControllerTrust(window=1, explore=0.1, span=50)
+    trust.record("q", 0, 9.0)
+    for episode, name in enumerate(("rules", "hybrid", "q"), start=1):
+        trust.record(name, episode, 500.0)  # CartPole-v1's cap, after a failure
+    assert not trust.uninformative and trust.leader == "hybrid"
 
 
 def test_trust_state_round_trips():
@@ -101,6 +94,7 @@ def test_trust_state_round_trips():
     copy = ControllerTrust(window=4, explore=0.1, span=50)
     copy.load_state_dict(trust.state_dict())
     assert copy.state_dict() == trust.state_dict() and copy.leader == trust.leader
+    assert copy.lowest == 0.0
 
 
 # -- the preset ---------------------------------------------------------------------------
@@ -146,8 +140,7 @@ def play_episode(agent, episode: int, reward: float, steps: int = 40) -> dict:
 
 def test_when_q_does_better_than_the_rules_q_leads_is_deployed_and_the_rules_lose_their_say():
     agent = make_agent()
-    play_episode(agent, 0, reward=1.0)  # guided (Q's first try: no evidence yet)
-    agent.trust.returns["q"].clear()
+    play_episode(agent, 0, reward=1.0)  # guided: the written rules act
     agent.begin_episode(1)
     assert agent.m < 1.0  # Q has not played: HYL as the paper
     for name, value in (("hybrid", 20.0), ("q", 200.0), ("rules", 50.0)):
@@ -202,32 +195,11 @@ def test_checkpoint_keeps_the_evidence_so_eval_deploys_the_same_leader():
         fresh.load_acting_state(paper.state_dict())
 
 
-# -- the guided stage under the evidence --------------------------------------------------
-def test_the_guided_stage_ends_early_once_q_does_as_well_as_the_rules():
-    agent = make_agent(guided_episodes=20)
-    agent.trust.record("rules", 0, -200.0)
-    agent.trust.record("q", 1, -200.0)  # wrong rules: nothing beats the floor
-    agent.begin_episode(2)
-    assert agent.stage == "hybrid" and agent.guided_end == 2
-    assert agent.m == 1.0  # a tie: the rules' action loses its say in HYL
-    resumed = make_agent(guided_episodes=20)
-    resumed.load_state_dict(agent.state_dict())
-    assert resumed.guided_end == 2
-
-
-def test_the_guided_stage_lasts_while_the_rules_do_better_and_q_gets_its_share():
-    agent = make_agent(guided_episodes=200, trust_explore=0.2)
-    agent.trust.record("rules", 0, 150.0)
-    agent.trust.record("q", 1, 10.0)
-    controllers = []
-    for episode in range(2, 40):
-        agent.begin_episode(episode)
-        assert agent.stage == "guided"
-        controllers.append(agent.controller)
-        agent.trust.record(agent.controller, episode, 150.0 if agent.controller == "rules"
-                           else 10.0)
-    assert set(controllers) == {"q", "rules"} and controllers.count("rules") > 20
-    paper = make_agent(guided_episodes=200, preset="paper")
-    paper.begin_episode(5)
-    assert paper.controller == "rules" and paper.guided_end == 200
-
+def test_uninformative_evidence_drops_the_rules_from_qs_target():
+    agent = make_agent()
+    play_episode(agent, 0, reward=-1.0)  # guided
+    for name in ("hybrid", "q"):
+        agent.trust.record(name, 0, agent.trust.mean_return("rules"))
+    assert agent.trust.uninformative
+    agent.begin_episode(1)
+    assert agent.m == 1.0 and agent.leader == "q"

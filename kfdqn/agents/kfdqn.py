@@ -3,9 +3,7 @@
 As docs/algorithm.md states:
 
 * stage 1 ("guided", episodes < ep_t): the knowledge acts (Algorithm 1, lines 4–5);
-  each update trains Q_ω by cross-entropy on the knowledge's action a_f(s) (eq. 19).
-  With `trust = "evidence"` ε-greedy Q plays `trust_explore` of these episodes too,
-  and the stage ends early once Q's episodes go at least as well as the rules';
+  each update trains Q_ω by cross-entropy on the knowledge's action a_f(s) (eq. 19);
 * stage 2 ("hybrid"): each episode is given to a controller (`trust.py`): the rules
   alone as written (θ₀, frozen), the paper's HYAS (with probability e the action is
   a_f, otherwise hy_a = argmax(h1·softmax(kf_θ(s)) + h2·softmax(Q_ω(s))), eq. 16), or
@@ -13,8 +11,9 @@ As docs/algorithm.md states:
   returns gets most episodes and is the deployed agent; with `trust = "fixed"` (the
   paper) HYAS acts in every episode. Each update uses the HYL target (eq. 18)
   y = r + γ(1 − terminated)[m·max_a' Q_ω⁻(s', a') + n·Q_ω(s', a_f(s'))], n = 1 − m,
-  except while Q alone has done at least as well as the rules alone, when the rules'
-  action loses its say (m = 1);
+  except while Q alone has done better than the rules alone, or the evidence is
+  uninformative (`ControllerTrust.uninformative`), when the rules' action loses its
+  say (m = 1);
 * every update, the learning copy kf_θ⁻ takes a cross-entropy step towards the
   buffer's action (eq. 13), its scores then clipped to the file's range of output
   scores if `knowledge_bounds = "terms"` (off by default); every `knowledge_sync`
@@ -139,8 +138,6 @@ class KFDQNAgent(DQNAgent):
         super().__init__(obs_dim, n_actions, config, rng, buffer_extra_dims=extra,
                          obs_bounds=obs_bounds)
         self.stage = "guided"
-        # The first stage-2 episode: ep_t, or earlier once the rules lose the evidence.
-        self.guided_end = self.guided_episodes
         self.m = config.m_start
         # Who acts this episode (trust.py); with trust = "fixed" the hybrid always does.
         self.trust = (ControllerTrust(config.trust_window, config.trust_explore,
@@ -203,14 +200,11 @@ class KFDQNAgent(DQNAgent):
     def begin_episode(self, episode: int) -> None:
         super().begin_episode(episode)  # ε of the q controller and the no-hyas ablation
         self._episode_return = 0.0
-        if episode < self.guided_end and self._rules_lose_guided_stage():
-            self.guided_end = episode
-        if episode < self.guided_end:
+        if episode < self.guided_episodes:
             self.stage, self.m = "guided", self.config.m_start
-            self.controller = ("rules" if self.trust is None
-                               else self.trust.choose(self.rng, among=("q", "rules")))
+            self.controller = "rules"
         else:
-            i = episode - self.guided_end
+            i = episode - self.guided_episodes
             c = self.config
             self.stage = "hybrid"
             self.m = c.m_end + (c.m_start - c.m_end) * math.exp(-i)
@@ -265,27 +259,18 @@ class KFDQNAgent(DQNAgent):
         they lead, else the learned guide."""
         return self.written if self.leader == "rules" else self.guide
 
-    def _rules_lose_guided_stage(self) -> bool:
-        """True when, in the guided stage, Q's own episodes have gone at least as well
-        as the rules': the rules have stopped earning the stage (with trust = "evidence";
-        the paper's stage always lasts ep_t episodes). Wrong rules then cost a few
-        episodes instead of ep_t (docs/algorithm.md, section 4)."""
-        if self.trust is None:
-            return False
-        rules_mean = self.trust.mean_return("rules")
-        q_mean = self.trust.mean_return("q")
-        return rules_mean is not None and q_mean is not None and q_mean >= rules_mean
-
     def _q_beats_rules(self) -> bool:
-        """True when Q alone has done at least as well as the rules alone on the
-        evidence (a tie is no evidence for the rules). The
-        rules' action a_f(s') then loses its say in HYL's target (m = 1 for the
-        episode), so that wrong rules do not bias Q towards the value of following them."""
+        """True when Q alone has done better than the rules alone on the evidence, or
+        the evidence is uninformative (nothing has worked yet, and Q leads). The rules'
+        action a_f(s') then loses its say in HYL's target (m = 1 for the episode), so
+        that wrong rules do not bias Q towards the value of following them."""
         if self.trust is None:
             return False
+        if self.trust.uninformative:
+            return True
         rules_mean = self.trust.mean_return("rules")
         q_mean = self.trust.mean_return("q")
-        return rules_mean is not None and q_mean is not None and q_mean >= rules_mean
+        return rules_mean is not None and q_mean is not None and q_mean > rules_mean
 
     def sync_knowledge(self) -> None:
         """θ ← θ⁻ (through state_dict, so the module refreshes its derived constants),
@@ -514,7 +499,6 @@ class KFDQNAgent(DQNAgent):
         state["learner"] = self.learner.state_dict()
         if self.trust is not None:
             state["trust"] = self.trust.state_dict()
-            state["guided_end"] = self.guided_end
         return state
 
     def load_acting_state(self, state: dict[str, Any]) -> None:
@@ -534,7 +518,6 @@ class KFDQNAgent(DQNAgent):
             if "trust" not in state:
                 raise KeyError("trust (the checkpoint was written with trust = \"fixed\")")
             self.trust.load_state_dict(state["trust"])
-            self.guided_end = int(state.get("guided_end", self.guided_episodes))
 
 
 def _argmax(values: list[float]) -> int:

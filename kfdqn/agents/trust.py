@@ -17,10 +17,12 @@ is tried once before the choice begins and none is judged on stale evidence: Q
 improves while the rules lead, and its old episodes must not hold it back.
 This is per-episode policy reuse (Fernández & Veloso, 2006) with a greedy choice: the
 rules get the episodes while they earn them, and lose them to Q as soon as Q's
-episodes go better. When every controller has the same mean (wrong rules on
-MountainCar or Acrobot: −200 or −500 whatever is tried) nothing has shown the rules to
-be worth following, and Q leads: it must get the episodes it needs to find the first
-success, as a DQN would.
+episodes go better. One case is set apart: when every controller that has played has
+the same mean and that mean is the lowest return any episode of the run has had, the
+evidence is *uninformative*, nothing has worked yet (wrong rules on MountainCar or
+Acrobot: −200 or −500 whatever is tried), and Q leads: it must get the episodes it
+needs to find the first success, as a DQN would. Where controllers tie at a cap
+(CartPole's 500), worse episodes came before, so the usual order decides.
 
 The leader is also the deployed agent: `kfdqn eval`'s `agent` policy acts as the
 leader does, without exploration. The written rules stay one of the candidates however
@@ -38,10 +40,9 @@ from typing import Any
 import numpy as np
 
 CONTROLLERS: tuple[str, ...] = ("hybrid", "q", "rules")
-"""Every controller, in the order that breaks a tie of mean returns between some of
-them: the hybrid first (the paper's agent: where it and Q tie at CartPole's cap, the
-rules steady it), then Q, then the rules alone. A tie of all of them goes to Q
-(`ControllerTrust._best`)."""
+"""Every controller, in the order that breaks a tie of mean returns: the hybrid first
+(the paper's agent), then Q, then the rules alone; except that uninformative evidence
+goes to Q (`ControllerTrust.uninformative`)."""
 
 
 class ControllerTrust:
@@ -61,6 +62,8 @@ class ControllerTrust:
         self.returns: dict[str, deque[tuple[int, float]]] = {
             name: deque(maxlen=window) for name in controllers}
         self.last_episode = -1
+        # The lowest return recorded in the run: a tie at it means nothing has worked.
+        self.lowest: float | None = None
 
     def _fresh(self, controller: str) -> list[float]:
         oldest = self.last_episode - self.span
@@ -71,37 +74,37 @@ class ControllerTrust:
         fresh = self._fresh(controller)
         return sum(fresh) / len(fresh) if fresh else None
 
-    def _best(self, candidates: tuple[str, ...]) -> str | None:
-        """The candidate with the highest mean of fresh returns, ties in `controllers`
-        order, except that Q leads when two or more candidates have played and all have
-        the same mean; None while no candidate has a fresh return."""
-        means = {name: self.mean_return(name) for name in candidates}
-        played = [name for name in candidates if means[name] is not None]
-        if not played:
-            return None
-        if "q" in played and len(played) > 1 and len({means[name] for name in played}) == 1:
-            return "q"
-        return max(played, key=lambda name: means[name])
+    @property
+    def uninformative(self) -> bool:
+        """True when Q and at least one other controller have fresh returns, every
+        controller with fresh returns has the same mean, and that mean is the lowest
+        return of the run: no controller has ever done better or worse than the rest."""
+        means = [mean for mean in map(self.mean_return, self.controllers) if mean is not None]
+        return (self.mean_return("q") is not None and len(means) > 1
+                and len(set(means)) == 1 and means[0] == self.lowest)
 
     @property
     def leader(self) -> str:
-        """The controller with the highest mean of fresh returns (see `_best`); the
-        first controller while none has any."""
-        best = self._best(self.controllers)
-        return self.controllers[0] if best is None else best
+        """The controller with the highest mean of fresh returns (ties in `controllers`
+        order); Q when the evidence is uninformative; the first controller while none
+        has any."""
+        if self.uninformative:
+            return "q"
+        means = {name: self.mean_return(name) for name in self.controllers}
+        played = [name for name in self.controllers if means[name] is not None]
+        if not played:
+            return self.controllers[0]
+        return max(played, key=lambda name: means[name])
 
-    def choose(self, rng: np.random.Generator, among: tuple[str, ...] | None = None) -> str:
-        """The controller of the next episode, from `among` (default: every one): one
-        without fresh returns, else the leader among them, or another with probability
-        `explore` each. Draws one number always."""
+    def choose(self, rng: np.random.Generator) -> str:
+        """The controller of the next episode: one without fresh returns, else the
+        leader, or another with probability `explore` each. Draws one number always."""
         draw = float(rng.random())
-        candidates = self.controllers if among is None else tuple(
-            name for name in self.controllers if name in among)
-        for name in candidates:
+        for name in self.controllers:
             if self.mean_return(name) is None:
                 return name
-        leader = self._best(candidates)
-        others = [name for name in candidates if name != leader]
+        leader = self.leader
+        others = [name for name in self.controllers if name != leader]
         for index, name in enumerate(others):
             if draw < (index + 1) * self.explore:
                 return name
@@ -110,9 +113,11 @@ class ControllerTrust:
     def record(self, controller: str, episode: int, episode_return: float) -> None:
         self.returns[controller].append((int(episode), float(episode_return)))
         self.last_episode = max(self.last_episode, int(episode))
+        value = float(episode_return)
+        self.lowest = value if self.lowest is None else min(self.lowest, value)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"last_episode": self.last_episode,
+        return {"last_episode": self.last_episode, "lowest": self.lowest,
                 "returns": {name: [list(item) for item in values]
                             for name, values in self.returns.items()}}
 
@@ -122,3 +127,7 @@ class ControllerTrust:
             self.returns[name] = deque(
                 ((int(episode), float(value)) for episode, value in state["returns"][name]),
                 maxlen=self.window)
+        # Older checkpoints: the lowest of the returns they kept.
+        kept = [value for values in self.returns.values() for _, value in values]
+        lowest = state.get("lowest", min(kept) if kept else None)
+        self.lowest = None if lowest is None else float(lowest)
