@@ -274,3 +274,15 @@ def test_prune_cuts_the_steps_that_only_fit_the_selection_states():
     kept = prune(Selection([good, bad], 0.5, 0.9), mu, keys, labels, np.zeros((1000, 2)),
                  required, frozenset(), frozenset())
     assert kept.chosen == []  # every longer prefix leaves x's `low` unread
+
+
+def test_an_action_only_the_export_declares_keeps_the_file_lint_clean(tmp_path, capfd):
+    # MountainCar's rules leave action 1 (no push) to the default; its learned scores
+    # make the export declare `action action_1 = 1`, which the distilled file keeps
+    kfdqn.train(MOUNTAINCAR, "MountainCar-v0", episodes=4, seed=0, out=tmp_path / "mc", **SHORT)
+    out = tmp_path / "d.kfr"
+    code, _, err = _distill(capfd, tmp_path / "mc", "--out", out, *SMALL)
+    assert code == 0, err
+    tree = loads(out.read_text(encoding="utf-8"))
+    assert "action_1" in {a.name.text for a in tree.actions}
+    assert kfdqn.lint(out, "MountainCar-v0") == []
