@@ -242,6 +242,56 @@ def _thin(states: np.ndarray, limit: int, rng: np.random.Generator) -> np.ndarra
     return states[np.sort(rng.choice(len(states), size=limit, replace=False))]
 
 
+def _contradictions(vocab: _Vocabulary, base, states: np.ndarray, labels: np.ndarray,
+                    min_support: float) -> tuple[list[Flag], list[dict[str, Any]]]:
+    """The user's rules the agent contradicts: over the states where a rule fires
+    (weighted by its firing), the agent takes the action the rule prefers in less than
+    half of them, for the rule as written or as the file now says (exported). The
+    comment for each, and its record for the report."""
+    import torch
+
+    from kfdqn.dsl.semantics import initial_theta
+
+    n_actions = int(base.theta.shape[0])
+    with torch.no_grad():
+        firing = base.firing(torch.from_numpy(states)).double().numpy()
+    exported_theta = base.theta.detach().double().numpy()
+    written_theta = np.array(initial_theta(vocab.written, n_actions), dtype=np.float64)
+    flags: list[Flag] = []
+    flagged: list[dict[str, Any]] = []
+    action_names = list(base.action_names)
+    for k, rule in enumerate(vocab.tree.rules):
+        f = firing[:, k]
+        total = float(f.sum())
+        support = float(f.mean())
+        if total <= 0 or support < min_support:
+            continue
+        shares = np.array([(f * (labels == a)).sum() / total for a in range(n_actions)])
+        said = []
+        for how, theta in (("as written", written_theta), ("as exported", exported_theta)):
+            column = theta[:, k] if theta.shape[1] > k else None
+            if column is None or np.count_nonzero(column == column.max()) != 1:
+                continue  # a rule that prefers no single action cannot be contradicted
+            preferred = int(np.argmax(column))
+            if shares[preferred] < 0.5:
+                said.append((how, preferred))
+        if not said:
+            continue
+        agent_action = int(np.argmax(shares))
+        hows = " and ".join(how for how, _ in said)
+        prefers = ", ".join(sorted({action_names[p] for _, p in said}))
+        comment = (f"{FLAG_PREFIX} the agent contradicts this rule ({hows}): where it fires "
+                   f"(support {support:.3f}) the agent takes {action_names[agent_action]} in "
+                   f"{100 * shares[agent_action]:.0f} % of the states, the rule prefers "
+                   f"{prefers}")
+        flags.append(Flag(rule, comment))
+        flagged.append({"rule": ast.rule_label(rule, k), "support": support,
+                        "agent_action": action_names[agent_action],
+                        "agent_share": float(shares[agent_action]),
+                        "contradicted": [how for how, _ in said]})
+    return flags, flagged
+
+
 def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
     import torch
 
@@ -273,9 +323,7 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
 
     rng = np.random.default_rng(np.random.SeedSequence([settings.seed, 2020]))
 
-    agent = _agent_chooser(policy)
-
-    label = agent
+    agent = label = _agent_chooser(policy)  # one batch of observations -> actions
 
     buffered = buffer_states(run_dir, int(settings.states * settings.buffer_share), rng)
     gathered = rollouts(env_id, agent, settings.gather_episodes,
@@ -351,45 +399,7 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
         selection = select(states, labels)
     inputs, rules = assemble(selection.chosen)
 
-    # The user's rules the agent contradicts, as written and as the file now says.
-    from kfdqn.dsl.semantics import initial_theta
-
-    with torch.no_grad():
-        firing = base.firing(torch.from_numpy(states)).double().numpy()
-    exported_theta = base.theta.detach().double().numpy()
-    written_theta = np.array(initial_theta(vocab.written, n_actions), dtype=np.float64)
-    flags: list[Flag] = []
-    flagged: list[dict[str, Any]] = []
-    action_names = list(base.action_names)
-    for k, rule in enumerate(vocab.tree.rules):
-        f = firing[:, k]
-        total = float(f.sum())
-        support = float(f.mean())
-        if total <= 0 or support < settings.min_support:
-            continue
-        shares = np.array([(f * (labels == a)).sum() / total for a in range(n_actions)])
-        said = []
-        for how, theta in (("as written", written_theta), ("as exported", exported_theta)):
-            column = theta[:, k] if theta.shape[1] > k else None
-            if column is None or np.count_nonzero(column == column.max()) != 1:
-                continue
-            preferred = int(np.argmax(column))
-            if shares[preferred] < 0.5:
-                said.append((how, preferred))
-        if not said:
-            continue
-        agent_action = int(np.argmax(shares))
-        hows = " and ".join(how for how, _ in said)
-        prefers = ", ".join(sorted({action_names[p] for _, p in said}))
-        comment = (f"{FLAG_PREFIX} the agent contradicts this rule ({hows}): where it fires "
-                   f"(support {support:.3f}) the agent takes {action_names[agent_action]} in "
-                   f"{100 * shares[agent_action]:.0f} % of the states, the rule prefers "
-                   f"{prefers}")
-        flags.append(Flag(rule, comment))
-        flagged.append({"rule": ast.rule_label(rule, k), "support": support,
-                        "agent_action": action_names[agent_action],
-                        "agent_share": float(shares[agent_action]),
-                        "contradicted": [how for how, _ in said]})
+    flags, flagged = _contradictions(vocab, base, states, labels, settings.min_support)
 
     heldout = rollouts(env_id, agent, settings.heldout_episodes,
                        seed_base("heldout", settings.seed), max_steps).states
