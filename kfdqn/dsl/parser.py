@@ -35,8 +35,9 @@ from kfdqn.dsl.source import LineIndex, strip_bom
 
 def _cache_file() -> str | None:
     """Where Lark may keep its analysed grammar between runs: a per-user cache folder,
-    keyed by the grammar's hash and Lark's version. None when there is no writable place
-    (then the grammar is analysed every time)."""
+    keyed by the grammar's hash, the lexer and Lark's version (so checkouts with another
+    lexer keep their own file). None when there is no writable place (then the grammar
+    is analysed every time)."""
     if os.environ.get("KFDQN_NO_GRAMMAR_CACHE"):
         return None
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
@@ -48,7 +49,7 @@ def _cache_file() -> str | None:
     if not os.access(folder, os.W_OK):
         return None
     digest = hashlib.sha256(grammar_text().encode("utf-8")).hexdigest()[:16]
-    return os.path.join(folder, f"kfr-{digest}-lark{lark.__version__}.cache")
+    return os.path.join(folder, f"kfr-{digest}-{KfrLexer.__name__}-lark{lark.__version__}.cache")
 
 
 @lru_cache(maxsize=1)
