@@ -55,8 +55,11 @@ def test_each_algorithm_trains_a_few_hundred_steps(algo, tmp_path):
         assert [r["stage"] for r in log] == ["guided"] * 3 + ["hybrid"] * 5
         assert all(r["loss"] is not None for r in log[2:])
         assert all(r["m"] is None for r in log[:3])
-        assert [r["m"] for r in log[3:]] == pytest.approx(
-            [0.35 + 0.6 * math.exp(-i) for i in range(5)])
+        # The paper's schedule, or 1 (the plain DQN target) in an episode where the
+        # evidence put Q ahead of the rules or nothing had worked (docs/algorithm.md §4).
+        for i, record in enumerate(log[3:]):
+            assert record["m"] == 1.0 or record["m"] == pytest.approx(
+                0.35 + 0.6 * math.exp(-i))
         assert any(r["knowledge_loss"] is not None for r in log)
         assert (tmp_path / "run" / "rules.kfr").read_bytes() == RULES.read_bytes()
     else:
