@@ -12,20 +12,23 @@ exporter. It imports nothing heavy (no torch, no gymnasium, no lark).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 # ---------------------------------------------------------------------------
 # Positions
 
 
-@dataclass(frozen=True)
-class Span:
+class Span(NamedTuple):
     """A region of the source text.
 
     `line`/`column` are 1-based and point at the first character; `end_line`/`end_column`
     point one past the last character (so a one-character token at column 5 ends at 6).
     `start`/`end` are 0-based character offsets into the decoded text (after a BOM is
     removed), used by the exporter to patch the original text in place.
+
+    A named tuple rather than a dataclass: a parse makes about twenty spans per rule,
+    and a tuple is made in a fraction of a frozen dataclass's time (equality, hashing,
+    `repr` and field access are the same; a span is also a 6-tuple of ints).
     """
 
     line: int
@@ -44,6 +47,15 @@ def _span_field() -> Span:
     return field(default=NO_SPAN, compare=False, repr=False)
 
 
+# The parser makes some forty nodes per rule. A frozen dataclass's `__init__` handles
+# defaults and keywords, then sets each field through `object.__setattr__`; the `make`
+# class methods of the nodes made most often (one per condition, name and rule) set the
+# same fields the same way without the rest, in about two thirds of the time.
+# tests/test_dsl_ast.py checks that each `make` sets every field of its class.
+_new = object.__new__
+_set = object.__setattr__
+
+
 # ---------------------------------------------------------------------------
 # Leaves
 
@@ -54,6 +66,13 @@ class Name:
 
     text: str
     span: Span = _span_field()
+
+    @classmethod
+    def make(cls, text: str, span: Span) -> Name:
+        node = _new(cls)
+        _set(node, "text", text)
+        _set(node, "span", span)
+        return node
 
 
 @dataclass(frozen=True)
@@ -255,6 +274,17 @@ class Is:
     negated: bool = False
     span: Span = _span_field()
 
+    @classmethod
+    def make(cls, input: Name, set: Name, hedges: tuple[Hedge, ...], negated: bool,
+             span: Span) -> Is:  # fmt: skip
+        node = _new(cls)
+        _set(node, "input", input)
+        _set(node, "set", set)
+        _set(node, "hedges", hedges)
+        _set(node, "negated", negated)
+        _set(node, "span", span)
+        return node
+
 
 @dataclass(frozen=True)
 class Not:
@@ -294,6 +324,15 @@ class Consequent:
     value: Number | None = None
     span: Span = _span_field()
 
+    @classmethod
+    def make(cls, action: Name, term: Name, value: Number | None, span: Span) -> Consequent:
+        node = _new(cls)
+        _set(node, "action", action)
+        _set(node, "term", term)
+        _set(node, "value", value)
+        _set(node, "span", span)
+        return node
+
 
 @dataclass(frozen=True)
 class Rule:
@@ -306,6 +345,20 @@ class Rule:
     comments: tuple[str, ...] = ()
     trailing_comment: str | None = None
     span: Span = _span_field()
+
+    @classmethod
+    def make(cls, antecedent: Antecedent, consequents: tuple[Consequent, ...],
+             name: Name | None, weight: Number | None, span: Span) -> Rule:  # fmt: skip
+        """A rule without comments (they are attached after the parse)."""
+        node = _new(cls)
+        _set(node, "antecedent", antecedent)
+        _set(node, "consequents", consequents)
+        _set(node, "name", name)
+        _set(node, "weight", weight)
+        _set(node, "comments", ())
+        _set(node, "trailing_comment", None)
+        _set(node, "span", span)
+        return node
 
 
 Item = Header | Option | Input | Action | OutputBlock | Rule

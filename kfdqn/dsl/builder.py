@@ -84,24 +84,30 @@ class ParseState:
 current: ContextVar[ParseState] = ContextVar("kfr_parse_state")
 
 
+# `Span` is a named tuple: made straight from its items, a span skips the argument
+# handling of the generated `Span.__new__` (the hottest constructor of a parse). The
+# nodes made once or more per rule are made by their `make` (see kfdqn/dsl/ast.py).
+_tuple_new = tuple.__new__
+_make_name = Name.make
+_make_is = Is.make
+_make_consequent = Consequent.make
+_make_rule = Rule.make
+
+
 def tok_span(tok: Any) -> Span:
     """The span of a Lark token."""
-    return Span(tok.line, tok.column, tok.end_line, tok.end_column, tok.start_pos, tok.end_pos)
+    return _tuple_new(Span, (tok.line, tok.column, tok.end_line, tok.end_column,
+                             tok.start_pos, tok.end_pos))  # fmt: skip
 
 
 def join(first: Span, last: Span) -> Span:
     """From the start of `first` to the end of `last`."""
-    return Span(first.line, first.column, last.end_line, last.end_column, first.start, last.end)
+    return _tuple_new(Span, (first[0], first[1], last[2], last[3], first[4], last[5]))
 
 
 def _name(tok: Any) -> Name:
     # `tok.value` is the matched text as a plain str: no copy of it is made
-    return Name(tok.value, tok_span(tok))
-
-
-def _name_at(tok: Any, span: Span) -> Name:
-    """A Name whose span the caller has made already (it joins it into its own)."""
-    return Name(tok.value, span)
+    return _make_name(tok.value, tok_span(tok))
 
 
 def _error(code: str, message: str, span: Span, help: str | None = None) -> None:
@@ -278,7 +284,7 @@ class Builder:
         consequents: tuple[Consequent, ...] = c[3]
         weight = _number(c[5]) if len(c) > 4 else None
         last = weight.span if weight is not None else consequents[-1].span
-        return Rule(c[1], consequents, name, weight, span=join(first, last))
+        return _make_rule(c[1], consequents, name, weight, join(first, last))
 
     def rule_head(self, c: list) -> tuple[Name, Span]:
         # RULE NAME COLON: the name, and where the rule starts
@@ -317,8 +323,8 @@ class Builder:
                     words.append(tok.value.lower())
             hedges = tuple(words)
         first, last = tok_span(c[0]), tok_span(c[-1])
-        return Is(_name_at(c[0], first), _name_at(c[-1], last), hedges, negated,  # type: ignore[arg-type]
-                  join(first, last))  # fmt: skip
+        return _make_is(_make_name(c[0].value, first), _make_name(c[-1].value, last),
+                        hedges, negated, join(first, last))  # type: ignore[arg-type]  # fmt: skip
 
     def consequents(self, c: list) -> tuple[Consequent, ...]:
         return tuple(c)
@@ -329,4 +335,4 @@ class Builder:
         term = _name(c[2])
         value = _number(c[3]) if len(c) > 3 else None
         last = value.span if value is not None else term.span
-        return Consequent(action, term, value, join(action.span, last))
+        return _make_consequent(action, term, value, join(action.span, last))

@@ -92,12 +92,12 @@ def walk_spans(node, out: list[ast.Span]) -> None:
     """Every span in `node` (a tree, an item, a tuple of them)."""
     if isinstance(node, _LEAVES):
         return
+    if type(node) is ast.Span:  # before the tuples: a span is a named tuple
+        out.append(node)
+        return
     if isinstance(node, tuple):
         for n in node:
             walk_spans(n, out)
-        return
-    if type(node) is ast.Span:
-        out.append(node)
         return
     names = _FIELDS.get(type(node))
     if names is None:
