@@ -299,6 +299,9 @@ def main() -> None:
     parser.add_argument("--code-commit", default=None,
                         help="the commit the runs were trained with, when it is not this "
                              "checkout's HEAD (e.g. runs made from a pinned worktree)")
+    parser.add_argument("--provenance-note", default=None,
+                        help="a sentence after the code line: which runs came from which "
+                             "commit when they did not all come from one")
     args = parser.parse_args()
     root = args.out / "raw" if args.from_raw else args.runs
     args.out.mkdir(parents=True, exist_ok=True)
@@ -308,6 +311,8 @@ def main() -> None:
                   else {**_commit(), "versions": versions()})
     if args.code_commit:
         provenance = {**provenance, "commit": args.code_commit, "kfdqn_modified": False}
+    if args.provenance_note:
+        provenance = {**provenance, "note": args.provenance_note}
     lines = ["# Knowledge quality: good, partial, coarse, noisy and wrong rules", "",
              "Made by `benchmarks/knowledge_quality.sh` (the tables by "
              "`benchmarks/knowledge_quality.py`, which `--from-raw` recomputes from the "
@@ -318,6 +323,9 @@ def main() -> None:
              + (" with uncommitted changes under kfdqn/" if provenance.get("kfdqn_modified")
                 else "") + "; versions: "
              + ", ".join(f"{k} {v}" for k, v in provenance.get("versions", {}).items()), ""]
+    if provenance.get("note"):
+        lines += [provenance["note"], ""]
+    head_end = len(lines)  # the overview goes here, once the targets are counted
     summary: dict[str, Any] = {"provenance": provenance, "envs": {}}
     total_met = total_checked = 0
     overview = ["| env | rules | test: rules alone | test: DQN | test: KFDQN | training: DQN | "
@@ -344,7 +352,7 @@ def main() -> None:
                 for name in ("kfdqn", "knowledge"):
                     copy_raw(args.out, env, quality, analysis["runs"][name])
             copy_raw(args.out, env, "", dqn)
-    lines[6:6] = [f"**Targets met: {total_met} of {total_checked}.** Medians over seeds; "
+    lines[head_end:head_end] = [f"**Targets met: {total_met} of {total_checked}.** Medians over seeds; "
                   "test: greedy test return; training: mean training return per episode.",
                   "", *overview, ""]
     atomic_write_text(args.out / "results.md", "\n".join(lines) + "\n")
