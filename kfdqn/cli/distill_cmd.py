@@ -10,7 +10,7 @@ from typing import Annotated, Any
 import typer
 
 from kfdqn.config import MAX_SEED
-from kfdqn.errors import KfdqnError, UsageError
+from kfdqn.errors import UsageError
 
 
 def _returns_line(report: dict[str, Any]) -> str:
@@ -84,7 +84,7 @@ def register(app: typer.Typer) -> None:
         contradicts get a comment, new rules go into one marked block with their support
         and agreement. Prints fidelity on held-out states and the greedy returns of the
         distilled rules alone, the agent and your rules."""
-        from kfdqn.cli.export_cmd import _same_file, _stdout_exact
+        from kfdqn.cli.rule_output import rule_text_destination, stdout_exact
         from kfdqn.distill import DistillSettings, distill
         from kfdqn.export.files import write_atomic
         from kfdqn.rundir import LEARNED_NAME, RULES_NAME
@@ -100,33 +100,20 @@ def register(app: typer.Typer) -> None:
                                    vocabulary=vocabulary, allow_import=allow_import)
         result = distill(run_dir, settings)
 
-        destination: Path | None = None
-        if in_place:
-            destination = result.user_file
-            if destination is None:
-                raise UsageError(f"{run_dir} does not record the rule file it was started from",
-                                 hint="write the distilled file with --out FILE")
-            if vocabulary is None:
-                current = read_text_exact(destination)
-                known = [read_text_exact(p) for p in (Path(run_dir) / RULES_NAME,
-                                                     Path(run_dir) / LEARNED_NAME) if p.is_file()]
-                if current not in known:
-                    raise KfdqnError(f"{destination} has changed since the run started; "
-                                     "refusing to overwrite it",
-                                     hint="write the distilled file with --out FILE")
-        elif out is not None:
-            destination = out
-            if _same_file(out, Path(run_dir) / RULES_NAME):
-                raise UsageError(f"{out} is the run's own record of its rules",
-                                 hint="write the distilled file somewhere else")
-            if result.user_file is not None and _same_file(out, result.user_file):
-                raise UsageError(f"{out} is your rule file; --out does not overwrite it",
-                                 hint="use --in-place, which keeps a backup, or another --out")
+        # A vocabulary file is not the run's: no record of its text to check it against.
+        expected = None if vocabulary is not None else [
+            read_text_exact(path) for path in (Path(run_dir) / RULES_NAME,
+                                               Path(run_dir) / LEARNED_NAME)
+            if path.is_file()]
+        destination = rule_text_destination(
+            Path(run_dir), in_place=in_place, out=out, user_file=result.user_file,
+            run_record=Path(run_dir) / RULES_NAME, expected_texts=expected,
+            what="the distilled file")
 
         for note in result.notes:
             sys.stderr.write(f"note: lint: {note}\n")
         if destination is None:
-            _stdout_exact(result.text)
+            stdout_exact(result.text)
             sys.stderr.write(_summary(result.report))
             return
         saved = write_atomic(destination, result.text, backup=in_place)

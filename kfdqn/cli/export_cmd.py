@@ -8,28 +8,7 @@ from typing import Annotated
 
 import typer
 
-from kfdqn.errors import KfdqnError, UsageError
-
-
-def _stdout_exact(text: str) -> None:
-    """The text byte for byte (no newline translation)."""
-    buffer = getattr(sys.stdout, "buffer", None)
-    if buffer is None:
-        sys.stdout.write(text)
-        return
-    sys.stdout.flush()
-    buffer.write(text.encode("utf-8"))
-    buffer.flush()
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    """True when `a` and `b` name one file (through symlinks and hard links too)."""
-    import os
-
-    try:
-        return os.path.samefile(a, b)
-    except OSError:  # one of them does not exist
-        return a.resolve() == b.resolve()
+from kfdqn.errors import UsageError
 
 
 def register(app: typer.Typer) -> None:
@@ -61,6 +40,7 @@ def register(app: typer.Typer) -> None:
         each learned consequent as `ACTION IS NEAREST_TERM @ VALUE`, learned membership
         sets marked `learned`; comments and layout kept. The result must lint clean and
         read back to the learned values, or nothing is written."""
+        from kfdqn.cli.rule_output import rule_text_destination, stdout_exact
         from kfdqn.export import export_text
         from kfdqn.export.diff import diff_trees, render_text
         from kfdqn.export.files import write_atomic
@@ -91,30 +71,13 @@ def register(app: typer.Typer) -> None:
             for note in system.notes:
                 sys.stderr.write(f"note: {note}\n")
 
-        destination: Path | None = None
-        if in_place:
-            destination = run.source_path
-            if destination is None:
-                raise UsageError(f"{run_dir} does not record the rule file it was started from",
-                                 hint="write the export with --out FILE")
-            current = read_text_exact(destination)
-            # The file as the run started from it, or as the run last exported it.
-            learned_file = run_dir / LEARNED_NAME
-            earlier = read_text_exact(learned_file) if learned_file.is_file() else None
-            if current not in (run.rules_text, earlier):
-                raise KfdqnError(f"{destination} has changed since the run started; "
-                                 "refusing to overwrite it",
-                                 hint="write the export with --out FILE and merge by hand")
-        elif out is not None:
-            destination = out
-            if _same_file(out, run.rules_path):
-                raise UsageError(f"{out} is the run's own record of its rules",
-                                 hint="write the export somewhere else")
-            if run.source_path is not None and _same_file(out, run.source_path):
-                # --out would replace the user's own file without a backup.
-                raise UsageError(f"{out} is the rule file the run started from; --out "
-                                 "does not overwrite it",
-                                 hint="use --in-place, which keeps a backup, or another --out")
+        learned_file = run_dir / LEARNED_NAME
+        earlier = read_text_exact(learned_file) if learned_file.is_file() else None
+        # The file as the run started from it, or as the run last exported it.
+        expected = [run.rules_text] + ([earlier] if earlier is not None else [])
+        destination = rule_text_destination(
+            run_dir, in_place=in_place, out=out, user_file=run.source_path,
+            run_record=run.rules_path, expected_texts=expected, what="the export")
 
         for note in result.notes:
             sys.stderr.write(f"note: {note}\n")
@@ -128,7 +91,7 @@ def register(app: typer.Typer) -> None:
                   + (f", {result.declared_actions} action(s) declared"
                      if result.declared_actions else ""))
         if destination is None:
-            _stdout_exact(result.text)
+            stdout_exact(result.text)
             sys.stderr.write(f"exported {where}: {counts}\n")
             return
         saved = write_atomic(destination, result.text, backup=in_place)
