@@ -352,9 +352,10 @@ def main() -> None:
                 for name in ("kfdqn", "knowledge"):
                     copy_raw(args.out, env, quality, analysis["runs"][name])
             copy_raw(args.out, env, "", dqn)
-    lines[head_end:head_end] = [f"**Targets met: {total_met} of {total_checked}.** Medians over seeds; "
-                  "test: greedy test return; training: mean training return per episode.",
-                  "", *overview, ""]
+    lines[head_end:head_end] = [
+        f"**Targets met: {total_met} of {total_checked}.** Medians over seeds; "
+        "test: greedy test return; training: mean training return per episode.",
+        "", *overview, ""]
     atomic_write_text(args.out / "results.md", "\n".join(lines) + "\n")
     atomic_write_text(provenance_path, json.dumps(summary, indent=1) + "\n")
     print(args.out / "results.md")
