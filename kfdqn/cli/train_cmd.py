@@ -8,10 +8,18 @@ from typing import Annotated
 
 import typer
 
-from kfdqn.config import MAX_SEED, parse_set_options, read_toml
+from kfdqn.config import MAX_SEED, parse_seeds, parse_set_options, read_toml
 from kfdqn.config.algorithms import choices_text, needs_rules
 from kfdqn.errors import UsageError
-from kfdqn.rundir import CONFIG_NAME, METRICS_NAME, read_run_config
+from kfdqn.rundir import (
+    CONFIG_NAME,
+    METRICS_NAME,
+    is_population_dir,
+    is_run_dir,
+    population_seeds,
+    read_run_config,
+    seed_run_dir,
+)
 
 
 def register(app: typer.Typer) -> None:
@@ -27,6 +35,9 @@ def register(app: typer.Typer) -> None:
             "--episodes", "-n", help="Training episodes.")] = None,
         seed: Annotated[int | None, typer.Option(
             "--seed", "-s", min=0, max=MAX_SEED, help="Random seed (default 0).")] = None,
+        seeds: Annotated[str | None, typer.Option(
+            "--seeds", help="Train many seeds in one process, each into OUT/seed-K: a count "
+            "(10: seeds --seed … --seed+9), a range (0-9) or a list (0,3,7).")] = None,
         config_file: Annotated[Path | None, typer.Option(
             "--config", "-c", help="A TOML file of config keys.")] = None,
         set_values: Annotated[list[str] | None, typer.Option(
@@ -60,6 +71,12 @@ def register(app: typer.Typer) -> None:
             if set_values or config_file is not None:
                 raise UsageError("--resume continues a run with its saved config",
                                  hint="drop --set/--config (only --episodes may change)")
+            if seeds is not None:
+                raise UsageError("--resume continues the seeds the population was started with",
+                                 hint="drop --seeds")
+            if not is_run_dir(out) and is_population_dir(out):
+                _resume_population(out, episodes, quiet, allow_import)
+                return
             base = read_run_config(out)
             check_file_env(base.env_id, str(out / CONFIG_NAME), allow_import)
             if episodes is not None:
@@ -78,6 +95,12 @@ def register(app: typer.Typer) -> None:
         if rules is not None and not needs_rules(config.algo):
             sys.stderr.write(f"note: {config.algo} does not use rules; {rules} is ignored\n")
             rules = None
+        if seeds is not None:
+            if tensorboard:
+                raise UsageError("--tensorboard logs one run; it does not go with --seeds",
+                                 hint="drop --tensorboard, or train one seed")
+            _train_population(config, parse_seeds(seeds, config.seed), rules, out, quiet)
+            return
         run_dir = out if out is not None else default_run_dir(config)
         summary = _train(config, rules, run_dir, resume=False, quiet=quiet,
                          tensorboard=tensorboard)
@@ -97,6 +120,60 @@ def _train(config, rules: Path | None, run_dir: Path, resume: bool, quiet: bool,
     except KeyboardInterrupt:
         raise Interrupted(f"interrupted; {run_dir} keeps what its last checkpoint saved",
                           hint=f"continue with `kfdqn train --out {run_dir} --resume`") from None
+
+
+def _train_population(config, seeds: list[int], rules: Path | None, out: Path | None,
+                      quiet: bool) -> None:
+    """`kfdqn train --seeds`: the seeds in one process (kfdqn.training.population)."""
+    from kfdqn.training.population import default_population_dir, train_population
+
+    out_dir = out if out is not None else default_population_dir(config, seeds)
+    summaries = _population(lambda: train_population(config, seeds, rules, out_dir,
+                                                     progress=not quiet), out_dir)
+    _report_population(summaries, out_dir)
+
+
+def _resume_population(out_dir: Path, episodes: int | None, quiet: bool,
+                       allow_import: bool) -> None:
+    from kfdqn.envs.trust import check_file_env
+    from kfdqn.training.population import train_population
+
+    seeds = population_seeds(out_dir)
+    base = read_run_config(seed_run_dir(out_dir, seeds[0]))
+    for seed in seeds:
+        check_file_env(base.env_id, str(seed_run_dir(out_dir, seed) / CONFIG_NAME),
+                       allow_import)
+    if episodes is not None:
+        base.episodes = episodes
+    summaries = _population(lambda: train_population(base, seeds, None, out_dir, resume=True,
+                                                     progress=not quiet), out_dir)
+    _report_population(summaries, out_dir)
+
+
+def _population(train_fn, out_dir: Path) -> list[dict]:
+    from kfdqn.errors import Interrupted
+
+    try:
+        return train_fn()
+    except KeyboardInterrupt:
+        raise Interrupted(f"interrupted; every seed in {out_dir} keeps what its last "
+                          "checkpoint saved",
+                          hint=f"continue with `kfdqn train --out {out_dir} --resume`") from None
+
+
+def _report_population(summaries: list[dict], out_dir: Path) -> None:
+    """One line per seed on stderr; the seeds' run directories on stdout."""
+    for summary in summaries:
+        parts = [f"seed {summary['seed']}", f"{summary['episodes']} episodes",
+                 f"{summary['env_steps']} steps"]
+        if summary["mean_return"] is not None:
+            parts.append(f"mean return {summary['mean_return']:.1f}")
+        if summary.get("success_rate") is not None:
+            parts.append(f"success {100 * summary['success_rate']:.1f} %")
+        sys.stderr.write("done: " + ", ".join(parts) + "\n")
+    sys.stderr.write(f"next: kfdqn eval {out_dir}/seed-K   kfdqn export {out_dir}/seed-K\n")
+    for summary in summaries:
+        typer.echo(summary["run_dir"])
 
 
 def _report(summary: dict, run_dir: Path, knowledge_anchor: float) -> None:

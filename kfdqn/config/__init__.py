@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from kfdqn.config.algorithms import ALGORITHMS, DEFAULT_ALGORITHM
-from kfdqn.errors import ConfigError, UnreadableFileError
+from kfdqn.errors import ConfigError, UnreadableFileError, UsageError
 
 try:
     import tomllib
@@ -515,3 +515,28 @@ def dumps_toml(config: TrainConfig) -> str:
     for name, value in config.to_dict().items():
         lines.append(f"{name} = {_toml_value(value)}")
     return "\n".join(lines) + "\n"
+
+
+def parse_seeds(text: str, first: int = 0) -> list[int]:
+    """`N` → N seeds from `first`; `A-B` → A … B; `A,B,C` → those. A UsageError names
+    anything else."""
+    text = text.strip()
+    try:
+        if "," in text:
+            seeds = [int(part) for part in text.split(",")]
+        elif "-" in text.lstrip("-"):
+            low, high = (int(part) for part in text.split("-", 1))
+            if high < low:
+                raise ValueError
+            seeds = list(range(low, high + 1))
+        else:
+            count = int(text)
+            if count < 1:
+                raise ValueError
+            seeds = list(range(first, first + count))
+    except ValueError:
+        raise UsageError(f"--seeds {text!r}: expected a count (10), a range (0-9) or a "
+                         "list (0,3,7) of seeds ≥ 0") from None
+    if any(not 0 <= seed <= MAX_SEED for seed in seeds) or len(set(seeds)) != len(seeds):
+        raise UsageError(f"--seeds {text!r}: seeds must be distinct, from 0 to {MAX_SEED}")
+    return seeds

@@ -11,6 +11,9 @@
       test.json          a bench run's test episodes (kfdqn bench only)
       .kfdqn.lock        held while a process trains here (kfdqn.rundir.lock)
 
+A population (`kfdqn train --seeds`) is a directory of such run directories, one per
+seed: `OUT/seed-K/` (`seed_run_dir`).
+
 This room is the one place that knows the layout: training writes it, `kfdqn eval`,
 `kfdqn export`, the Python API and the bench read it through these names.
 `kfdqn.rundir.checkpoint` reads and writes the checkpoint file, `kfdqn.rundir.lock` locks
@@ -58,3 +61,26 @@ def read_run_config(run_dir: Path, hint: str | None = None) -> TrainConfig:
 def checkpoint_file(run_dir: Path) -> Path:
     """`RUN_DIR/checkpoints/last.pt`."""
     return Path(run_dir) / CHECKPOINT_DIR / CHECKPOINT_NAME
+
+
+def seed_run_dir(population_dir: Path, seed: int) -> Path:
+    """`OUT/seed-K`: the run directory of seed K of a population (`kfdqn train --seeds`)."""
+    return Path(population_dir) / f"seed-{seed}"
+
+
+def population_seeds(population_dir: Path) -> list[int]:
+    """The seeds of the population in `population_dir` (its `seed-K` run directories),
+    in order; a UsageError when it holds none."""
+    population_dir = Path(population_dir)
+    seeds = sorted(int(path.name[len("seed-"):]) for path in population_dir.glob("seed-*")
+                   if path.name[len("seed-"):].isdigit() and is_run_dir(path))
+    if not seeds:
+        raise UsageError(f"{population_dir} holds no population (no seed-K/{CONFIG_NAME})",
+                         hint="pass the --out directory of the `kfdqn train --seeds` run")
+    return seeds
+
+
+def is_population_dir(path: Path) -> bool:
+    """Whether `path` holds seed-K run directories (`kfdqn train --seeds`)."""
+    path = Path(path)
+    return path.is_dir() and any(is_run_dir(child) for child in path.glob("seed-*"))

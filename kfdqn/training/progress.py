@@ -86,7 +86,9 @@ class TrainingProgress:
         self._bar.bar_width = max(_BAR_MIN, min(_BAR_MAX, room - len(stats)))
         return stats
 
-    def update(self, record: dict[str, Any]) -> None:
+    def update(self, record: dict[str, Any], completed: int | None = None) -> None:
+        """Show one finished episode; `completed` is the count of finished episodes
+        (default: the record's episode + 1; a population counts all its seeds')."""
         self.window.append(record["return"])
         if self._progress is None:
             return
@@ -98,7 +100,8 @@ class TrainingProgress:
             f"{record['stage']:<6}  {rate:6.0f} steps/s",
             f"return {record['return']:.1f}  avg50 {average:.1f}",
             f"avg50 {average:.1f}")
-        self._progress.update(self._task, completed=record["episode"] + 1, stats=stats)
+        done = record["episode"] + 1 if completed is None else completed
+        self._progress.update(self._task, completed=done, stats=stats)
 
     def __exit__(self, *exc) -> None:
         if self._progress is not None:

@@ -104,7 +104,7 @@ def actions_unfavoured(exported: ExportResult) -> list[str]:
     return diff_trees(exported.source_tree, exported.tree).actions_unfavoured
 
 
-def _truncate_metrics(path: Path, keep_lines: int) -> None:
+def truncate_metrics(path: Path, keep_lines: int) -> None:
     """Keep the first `keep_lines` complete lines of metrics.jsonl (those the checkpoint
     knows about); later ones, and a torn last line, belong to lost work. Each kept line
     must be a JSON record: a damaged one is refused now, before training, rather than
@@ -130,7 +130,7 @@ def _truncate_metrics(path: Path, keep_lines: int) -> None:
     atomic_write_bytes(path, kept)
 
 
-def _summary(config: TrainConfig, run_dir: Path, records: list[dict[str, Any]],
+def run_summary(config: TrainConfig, run_dir: Path, records: list[dict[str, Any]],
              learned: Path | None, rules_source: str | None,
              actions_unfavoured: list[str] | None) -> dict[str, Any]:
     returns = np.array([r["return"] for r in records], dtype=np.float64)
@@ -158,7 +158,7 @@ def _summary(config: TrainConfig, run_dir: Path, records: list[dict[str, Any]],
     }
 
 
-def _read_records(path: Path) -> list[dict[str, Any]]:
+def read_records(path: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
@@ -249,7 +249,7 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
         if resume:
             payload = load_checkpoint(checkpoints)
             recorded = payload.get("rules_sha256")
-            if recorded is not None and recorded != _sha256(rules_bytes):
+            if recorded is not None and recorded != sha256_hex(rules_bytes):
                 # Said before the state is loaded: edited rules may load without error
                 # (same shapes) and silently train other knowledge than the checkpoint's.
                 raise CheckpointError(
@@ -273,7 +273,7 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
             start_episode = int(payload["episode"])
             env_steps = int(payload["env_steps"])
             wall_offset = float(payload["wall_time"])
-            _truncate_metrics(metrics_path, start_episode)
+            truncate_metrics(metrics_path, start_episode)
         else:
             checkpoints.mkdir(parents=True, exist_ok=True)
             atomic_write_text(out_dir / CONFIG_NAME, dumps_toml(config))
@@ -295,7 +295,7 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
                 else None,
                 "rules_source": rules_source,
                 # What the resume check above compares the run's rules.kfr against.
-                "rules_sha256": _sha256(rules_bytes) if uses_rules else None,
+                "rules_sha256": sha256_hex(rules_bytes) if uses_rules else None,
             })
             last_checkpoint["episode"] = next_episode
             if uses_rules:
@@ -334,7 +334,7 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
         # "utf-8", not "utf-8-sig": the exporter keeps a BOM as `kfdqn export` does.
         exported = write_learned_rules(out_dir, agent, rules_bytes.decode("utf-8"))
         learned, unfavoured = out_dir / LEARNED_NAME, actions_unfavoured(exported)
-    summary = _summary(config, out_dir, _read_records(metrics_path), learned, rules_source,
+    summary = run_summary(config, out_dir, read_records(metrics_path), learned, rules_source,
                        unfavoured)
     atomic_write_text(out_dir / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
     return summary
@@ -347,7 +347,7 @@ def _tensorboard_log(enabled: bool, out_dir: Path, agent, start_episode: int):
     return TensorBoardLog(out_dir, agent, start_episode)
 
 
-def _sha256(data: bytes) -> str:
+def sha256_hex(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
