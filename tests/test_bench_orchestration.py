@@ -62,7 +62,14 @@ def fake_evaluate(run_dir, episodes, seed):
     return {"returns": values, "success_rate": None}
 
 
-FAKE_JOB = functools.partial(execute_job, train_fn=fake_train, evaluate_fn=fake_evaluate)
+def fake_population(plans):
+    """`train_runs` for the fake trainer: each seed of the population in turn."""
+    return [fake_train(plan.config, plan.rules_path, plan.run_dir, resume=plan.resume)
+            for plan in plans]
+
+
+FAKE_JOB = functools.partial(execute_job, train_fn=fake_train, evaluate_fn=fake_evaluate,
+                             population_fn=fake_population)
 
 
 def options(out, **changes):
@@ -345,3 +352,27 @@ def test_results_label_runs_by_their_group(tmp_path):
         ("dqn", 1.0), ("dqn-tuned", 2.0)]
     assert json.loads((tmp_path / "results.json").read_text())["runs"][1]["label"] == \
         "dqn-tuned"
+
+
+def test_seeds_of_an_algorithm_are_grouped_into_one_population_per_worker(tmp_path):
+    from kfdqn.bench.plan import PopulationJob, as_populations
+
+    jobs = plan_jobs(env_id="CartPole-v0", algos=["kfdqn", "dqn", "knowledge"], seeds=5,
+                     out_dir=tmp_path, episodes=3, test_episodes=2,
+                     rules_path=SHIPPED_RULES)
+    units = as_populations(jobs, workers=2)
+    populations = [unit for unit in units if isinstance(unit, PopulationJob)]
+    assert [unit.name for unit in populations] == [
+        "kfdqn-seeds0-2", "kfdqn-seeds3-4", "dqn-seeds0-2", "dqn-seeds3-4"]
+    assert sum(unit.size for unit in populations) == 10
+    # the rules alone have nothing to batch: one job per seed
+    assert sorted(unit.name for unit in units if not isinstance(unit, PopulationJob)) == [
+        f"knowledge-seed{seed}" for seed in range(5)]
+
+
+def test_one_run_per_process_gives_the_same_report(finished, tmp_path, rules):
+    _, populations = finished
+    separate = run_bench(options(tmp_path / "separate", population=False), job_fn=FAKE_JOB,
+                         progress=False)
+    assert separate.results["algorithms"] == populations.results["algorithms"]
+    assert separate.results["settings"]["population"] is False

@@ -168,3 +168,52 @@ def _with_run_dir(job: RunJob, run_dir: Path) -> RunJob:
     data["run_dir"] = str(run_dir)
     data["overrides"] = tuple(job.overrides)
     return RunJob(**data)
+
+
+@dataclass(frozen=True)
+class PopulationJob:
+    """Runs of one algorithm that differ only in their seed, trained as one population
+    in one worker (`kfdqn train --seeds`, docs/population.md). Each run keeps its own
+    run directory, job identity and test episodes."""
+
+    jobs: tuple[RunJob, ...]
+
+    @property
+    def label(self) -> str:
+        return self.jobs[0].label
+
+    @property
+    def name(self) -> str:
+        seeds = [job.seed for job in self.jobs]
+        return f"{self.label}-seeds{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else \
+            self.jobs[0].name
+
+    @property
+    def size(self) -> int:
+        """How many runs the job holds (what the progress display counts)."""
+        return len(self.jobs)
+
+
+def as_populations(jobs: Sequence[RunJob], workers: int) -> list[RunJob | PopulationJob]:
+    """The jobs grouped into populations: the trained runs of each algorithm (or
+    ablation) in at most `workers` groups of consecutive seeds, so that the workers
+    each train a population at once; the rules-alone runs (nothing to batch) stay
+    single. Groups come in the order of their first job."""
+    groups: dict[str, list[RunJob]] = {}
+    singles: list[RunJob] = []
+    for job in jobs:
+        if job.algo == KNOWLEDGE:
+            singles.append(job)
+        else:
+            groups.setdefault(job.label, []).append(job)
+    units: list[RunJob | PopulationJob] = []
+    for members in groups.values():
+        members.sort(key=lambda job: job.seed)
+        count = min(workers, len(members))
+        size, extra = divmod(len(members), count)
+        start = 0
+        for index in range(count):
+            end = start + size + (1 if index < extra else 0)
+            units.append(PopulationJob(tuple(members[start:end])))
+            start = end
+    return units + singles

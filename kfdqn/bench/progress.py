@@ -67,7 +67,7 @@ class BenchProgress:
     def finished(self, result: JobResult) -> None:
         started = self.running.pop(result.job.name, time.perf_counter())
         seconds = time.perf_counter() - started
-        self.done += 1
+        self.done += getattr(result.job, "size", 1)  # a population counts its runs
         if result.error is not None:
             self.failed += 1
             self.note(f"[red]run {result.job.name} failed:[/red] {result.error}")

@@ -281,7 +281,10 @@ def render_markdown(results: dict[str, Any], spec: MetricSpec) -> str:
         f"- rules: {settings['rules'] or '–'}"
         + (f" (sha256 {settings['rules_sha256'][:12]}…)" if settings.get("rules_sha256") else ""),
         f"- config overrides: {', '.join(settings['overrides']) or 'none'}",
-        f"- backend: {settings['backend']}, {settings['workers']} workers; wall time of this "
+        f"- backend: {settings['backend']}, {settings['workers']} workers, "
+        + ("seeds trained as populations (docs/population.md)"
+           if settings.get("population") else "one run per process")
+        + "; wall time of this "
         f"invocation {results['bench_wall_time']:,.0f} s (a resumed bench counts only its "
         "own session; per-run times are under Throughput)",
         "- versions: " + ", ".join(f"{k} {val}" for k, val in v.items()),

@@ -19,7 +19,14 @@ from kfdqn.bench.collect import (
     collect_run,
     group_by_label,
 )
-from kfdqn.bench.plan import KNOWLEDGE, TEST_SEED_OFFSET, RunJob, plan_jobs
+from kfdqn.bench.plan import (
+    KNOWLEDGE,
+    TEST_SEED_OFFSET,
+    PopulationJob,
+    RunJob,
+    as_populations,
+    plan_jobs,
+)
 from kfdqn.bench.progress import BenchProgress
 from kfdqn.bench.report import write_plots, write_results
 from kfdqn.bench.worker import build_config, check_identity, execute_job, run_state
@@ -48,6 +55,9 @@ class BenchOptions:
     success_return: float | None = None
     """A training or test episode with at least this return counts as a success (for
     envs that define none, or to replace the paper's bar)."""
+    population: bool = True
+    """Train each algorithm's seeds as populations (one per worker: `kfdqn train
+    --seeds`, docs/population.md); False trains one run per process."""
     command: str = ""
 
 
@@ -91,21 +101,24 @@ def _run_locked(options: BenchOptions, jobs: list[RunJob], job_fn: JobFunction,
     todo = [job for job in jobs if run_state(job) != "done"]
     skipped = [job.name for job in jobs if run_state(job) == "done"]
 
+    units: list[RunJob | PopulationJob] = (as_populations(todo, options.workers)
+                                           if options.population else list(todo))
     display = BenchProgress(len(jobs), len(skipped), enabled=progress)
     with display:
         try:
             if options.backend == "local":
-                results = run_local(todo, job_fn, options.workers, display.started,
+                results = run_local(units, job_fn, options.workers, display.started,
                                     display.finished)
             else:
-                results = run_ray(todo, job_fn, options.workers, options.address,
+                results = run_ray(units, job_fn, options.workers, options.address,
                                   display.started, display.finished)
         except KeyboardInterrupt:
             display.note("bench interrupted: finished runs are kept; rerun the same "
                          "command to resume the others")
             raise
     failed = [r for r in results if r.error is not None]
-    errors = {r.job.name: r.error for r in failed}
+    # A failed population fails each of its runs.
+    errors = {job.name: r.error for r in failed for job in _runs_of(r.job)}
 
     spec = spec_for(options.env_id)
     if options.success_return is not None:
@@ -124,12 +137,18 @@ def _run_locked(options: BenchOptions, jobs: list[RunJob], job_fn: JobFunction,
         "rules": str(options.rules_path) if options.rules_path else None,
         "rules_sha256": next((j.rules_sha256 for j in jobs if j.rules_sha256), None),
         "overrides": list(options.overrides), "backend": options.backend,
+        "population": options.population,
         "workers": options.workers, "address": options.address,
     }
     results_data = write_results(out_dir, settings=settings, spec=spec, groups=groups,
                                  aggregated=aggregated, plot_paths=plot_paths,
                                  wall_time=time.perf_counter() - started)
-    return BenchOutcome(results_data, skipped, [r.job.name for r in results], failed)
+    return BenchOutcome(results_data, skipped,
+                        [job.name for r in results for job in _runs_of(r.job)], failed)
+
+
+def _runs_of(unit: RunJob | PopulationJob) -> tuple[RunJob, ...]:
+    return unit.jobs if isinstance(unit, PopulationJob) else (unit,)
 
 
 LOCK_FILE = ".bench.lock"

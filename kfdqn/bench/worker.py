@@ -24,7 +24,7 @@ from typing import Any
 import torch
 
 from kfdqn.atomic import atomic_write_json, atomic_write_text
-from kfdqn.bench.plan import KNOWLEDGE, RunJob
+from kfdqn.bench.plan import KNOWLEDGE, PopulationJob, RunJob
 from kfdqn.config import TrainConfig, default_config, merge_config, parse_set_options
 from kfdqn.dsl import load_file
 from kfdqn.dsl.binding import spaces_of
@@ -34,6 +34,7 @@ from kfdqn.fuzzy import compile_knowledge
 from kfdqn.fuzzy.play import play_episodes
 from kfdqn.rundir import CHECKPOINT_DIR, METRICS_NAME, SUMMARY_NAME, TEST_NAME, is_run_dir
 from kfdqn.training.evaluate import evaluate
+from kfdqn.training.population import SeedPlan, train_runs
 from kfdqn.training.run import train
 
 
@@ -90,12 +91,17 @@ def build_config(job: RunJob) -> TrainConfig:
                         job.episodes, job.seed, [job.ablation] if job.ablation else [])
 
 
-def execute_job(job: RunJob, train_fn=None, evaluate_fn=None) -> dict[str, Any]:
-    """Train (or resume) and test one run; returns a small outcome dict. Runs in a
-    worker process with one torch thread, since the bench runs several jobs side by side.
-    `train_fn` / `evaluate_fn` default to the real `train` and `evaluate`; only tests
-    pass others (to exercise resuming without minutes of training)."""
+def execute_job(job: RunJob | PopulationJob, train_fn=None, evaluate_fn=None,
+                population_fn=None) -> dict[str, Any]:
+    """Train (or resume) and test one run, or the runs of a population; returns a small
+    outcome dict. Runs in a worker process with one torch thread, since the bench runs
+    several jobs side by side. `train_fn` / `population_fn` / `evaluate_fn` default to
+    the real `train`, `train_runs` and `evaluate`; only tests pass others (to exercise
+    resuming without minutes of training)."""
     started = time.perf_counter()
+    if isinstance(job, PopulationJob):
+        _execute_population(job, population_fn, evaluate_fn)
+        return {"name": job.name, "seconds": time.perf_counter() - started}
     check_identity(job)
     write_json_atomic(job_file(job), job.identity())
     run_dir = Path(job.run_dir)
@@ -104,6 +110,47 @@ def execute_job(job: RunJob, train_fn=None, evaluate_fn=None) -> dict[str, Any]:
     else:
         _execute_training(job, run_dir, train_fn, evaluate_fn)
     return {"name": job.name, "seconds": time.perf_counter() - started}
+
+
+def _execute_population(unit: PopulationJob, population_fn, evaluate_fn) -> None:
+    """Train the unfinished runs of `unit` as one population (each resumed from its
+    checkpoint or started clean, as `_execute_training` does one), then test each."""
+    if population_fn is None or evaluate_fn is None:
+        _one_torch_thread()
+    if population_fn is None:
+        population_fn = functools.partial(train_runs, progress=False)
+    if evaluate_fn is None:
+        evaluate_fn = functools.partial(evaluate, allow_import=True)
+    plans = []
+    for job in unit.jobs:
+        check_identity(job)
+        write_json_atomic(job_file(job), job.identity())
+        run_dir = Path(job.run_dir)
+        if (run_dir / SUMMARY_NAME).exists():
+            continue
+        resume = _can_resume(run_dir)
+        plans.append(SeedPlan(build_config(job), run_dir, resume,
+                              Path(job.rules_path) if job.rules_path else None))
+    if plans:
+        population_fn(plans)
+    for job in unit.jobs:
+        _test(job, Path(job.run_dir), evaluate_fn)
+
+
+def _can_resume(run_dir: Path) -> bool:
+    """Whether the run in `run_dir` has a checkpoint to resume from; a run killed
+    before its first checkpoint is removed (the run dir is ours, under OUT/runs/)."""
+    checkpoints = run_dir / CHECKPOINT_DIR
+    resume = is_run_dir(run_dir) and checkpoints.is_dir() and any(checkpoints.iterdir())
+    if not resume and run_dir.exists():
+        shutil.rmtree(run_dir)
+    return resume
+
+
+def _test(job: RunJob, run_dir: Path, evaluate_fn) -> None:
+    if not (run_dir / TEST_NAME).exists():
+        result = evaluate_fn(run_dir, job.test_episodes, job.test_seed)
+        write_json_atomic(run_dir / TEST_NAME, {"seed": job.test_seed, "result": result})
 
 
 def _one_torch_thread() -> None:
@@ -123,17 +170,9 @@ def _execute_training(job: RunJob, run_dir: Path, train_fn, evaluate_fn) -> None
     if not (run_dir / SUMMARY_NAME).exists():
         config = build_config(job)
         rules = Path(job.rules_path) if job.rules_path else None
-        checkpoints = run_dir / CHECKPOINT_DIR
-        resume = (is_run_dir(run_dir) and checkpoints.is_dir()
-                  and any(checkpoints.iterdir()))
-        if not resume and run_dir.exists():
-            # Killed before its first checkpoint: nothing to resume, start clean (the
-            # run dir is ours, under OUT/runs/).
-            shutil.rmtree(run_dir)
+        resume = _can_resume(run_dir)
         train_fn(config, rules, run_dir, resume=resume, progress=False)
-    if not (run_dir / TEST_NAME).exists():
-        result = evaluate_fn(run_dir, job.test_episodes, job.test_seed)
-        write_json_atomic(run_dir / TEST_NAME, {"seed": job.test_seed, "result": result})
+    _test(job, run_dir, evaluate_fn)
 
 
 def _load_knowledge(job: RunJob):

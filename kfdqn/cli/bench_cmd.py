@@ -57,6 +57,10 @@ def register(app: typer.Typer) -> None:
             "--success-return", help="Count an episode with at least this return as a "
             "success (envs that define none, e.g. Acrobot-v1: -100).")] = None,
         quiet: Annotated[bool, typer.Option("--quiet", help="No progress display.")] = False,
+        population: Annotated[bool, typer.Option(
+            "--population/--one-per-process", help="Train each algorithm's seeds as "
+            "populations, one per worker (kfdqn train --seeds; default), or every run in "
+            "a process of its own (the numbers of benches before populations).")] = True,
     ) -> None:
         """Benchmark algorithms over seeds; rerun the same command to resume."""
         from kfdqn.bench.runner import BenchOptions, run_bench
@@ -76,6 +80,7 @@ def register(app: typer.Typer) -> None:
             episodes=episodes, test_episodes=test_episodes, ablations=ablations,
             workers=workers, backend=backend, address=address,
             overrides=tuple(set_values or ()), success_return=success_return,
+            population=population,
         )
         options.command = _command_line(options)
         outcome = run_bench(options, progress=not quiet)
@@ -106,6 +111,8 @@ def _command_line(options) -> str:
     if options.ablations:
         parts.append("--ablations")
     parts += ["--workers", str(options.workers), "--backend", options.backend]
+    if not options.population:
+        parts.append("--one-per-process")
     if options.address:
         parts += ["--address", options.address]
     parts += ["--out", str(options.out_dir)]

@@ -88,45 +88,73 @@ class SeedRun:
     last_checkpoint: int | None = None
 
 
+@dataclass(frozen=True)
+class SeedPlan:
+    """One seed to train in a population: its config, its run directory, and whether it
+    resumes there (from its checkpoint, with its saved config and rules) or starts."""
+
+    config: TrainConfig
+    run_dir: Path
+    resume: bool = False
+    rules_path: Path | None = None
+
+
 def train_population(config: TrainConfig, seeds: list[int], rules_path: Path | None,
                      out_dir: Path, resume: bool = False, progress: bool = True
                      ) -> list[dict[str, Any]]:
     """Train `config` once per seed into `out_dir/seed-K`; return the summaries.
 
     `resume=True` continues each seed directory under `out_dir` from its checkpoint
-    with its saved config (only `episodes` is taken from `config`). Every seed
-    directory is locked for the whole run (kfdqn.rundir.lock)."""
+    with its saved config (only `episodes` is taken from `config`)."""
     out_dir = Path(out_dir)
     if resume:
         seeds = population_seeds(out_dir)
     elif out_dir.exists() and not out_dir.is_dir():
         raise RunDirExistsError(f"{out_dir} already exists and is not a directory",
                                 hint="pick another --out")
+    plans = [SeedPlan(replace(config, seed=seed), seed_run_dir(out_dir, seed), resume,
+                      rules_path) for seed in seeds]
+    return train_runs(plans, progress, resume_hint=f"kfdqn train --out {out_dir} --resume")
+
+
+def train_runs(plans: list[SeedPlan], progress: bool = True,
+               resume_hint: str = "kfdqn train --out RUN_DIR --resume"
+               ) -> list[dict[str, Any]]:
+    """Train the plans' seeds as one population; return their summaries in plan order.
+    The configs must be the same but for `seed` and `episodes` (one learner, one set of
+    hyperparameters). Every run directory is locked for the whole run
+    (kfdqn.rundir.lock). `kfdqn bench` calls this with its own run directories."""
+    first = plans[0].config.to_dict()
+    for plan in plans[1:]:
+        other = plan.config.to_dict()
+        differ = sorted(key for key in first if key not in ("seed", "episodes")
+                        and first[key] != other[key])
+        if differ:
+            raise ValueError(f"a population's configs differ in {', '.join(differ)}")
     with ExitStack() as stack:
-        for seed in seeds:
-            stack.enter_context(run_dir_lock(seed_run_dir(out_dir, seed)))
+        for plan in plans:
+            stack.enter_context(run_dir_lock(plan.run_dir))
         try:
-            return _train_locked(config, seeds, rules_path, out_dir, resume, progress, stack)
+            return _train_locked(plans, progress, stack)
         except OSError as error:
             what = f"{error.filename}: " if error.filename else ""
-            raise KfdqnError(f"training stopped: cannot write in {out_dir}: {what}"
+            raise KfdqnError(f"training stopped: cannot write: {what}"
                              f"{error.strerror or error}",
                              hint="free some space or fix the permissions, then continue "
-                                  f"with `kfdqn train --out {out_dir} --resume`") from error
+                                  f"with `{resume_hint}`") from error
 
 
-def _train_locked(config: TrainConfig, seeds: list[int], rules_path: Path | None,
-                  out_dir: Path, resume: bool, progress: bool, stack: ExitStack
+def _train_locked(plans: list[SeedPlan], progress: bool, stack: ExitStack
                   ) -> list[dict[str, Any]]:
     all_runs: list[SeedRun] = []
     agents = []
     checkpoints: list[dict[str, Any] | None] = []
     tree = None
-    for seed in seeds:
-        run_dir = seed_run_dir(out_dir, seed)
+    for plan in plans:
+        run_dir, resume = plan.run_dir, plan.resume
         if resume:
             seed_config = read_run_config(run_dir)
-            seed_config.episodes = config.episodes
+            seed_config.episodes = plan.config.episodes
             seed_rules = run_dir / RULES_NAME
             seed_rules_path: Path | None = seed_rules if seed_rules.is_file() else None
         else:
@@ -134,8 +162,8 @@ def _train_locked(config: TrainConfig, seeds: list[int], rules_path: Path | None
                 raise RunDirExistsError(f"{run_dir} already exists; refusing to overwrite it",
                                         hint="add --resume to continue that population, or "
                                              "pick another --out")
-            seed_config = replace(config, seed=seed)
-            seed_rules_path = rules_path
+            seed_config = plan.config
+            seed_rules_path = plan.rules_path
         seed_config.validate()
         torch.set_num_threads(1)
         env = stack.enter_context(closing(make_env(seed_config.env_id)))
@@ -147,7 +175,7 @@ def _train_locked(config: TrainConfig, seeds: list[int], rules_path: Path | None
                                  f"{run_dir / RULES_NAME}: no such file; a KFDQN run resumes "
                                  "from the rules it was started with",
                                  hint="pass --rules FILE.kfr")
-            if tree is None or resume:
+            if tree is None or resume:  # one check of the file the fresh seeds share
                 tree = load_rules(seed_rules_path, env)
             rules_bytes = Path(seed_rules_path).read_bytes()
             knowledge = compile_rules(tree, n_actions, obs_dim, seed_config)
@@ -159,7 +187,8 @@ def _train_locked(config: TrainConfig, seeds: list[int], rules_path: Path | None
         metrics_path = run_dir / METRICS_NAME
         payload = None
         start, steps, wall = 0, 0, 0.0
-        rules_source = str(Path(rules_path).resolve()) if rules_path and not resume else None
+        rules_source = (str(Path(plan.rules_path).resolve())
+                        if plan.rules_path and not resume else None)
         if resume:
             payload = load_checkpoint(run_dir / CHECKPOINT_DIR)
             recorded = payload.get("rules_sha256")
@@ -189,7 +218,7 @@ def _train_locked(config: TrainConfig, seeds: list[int], rules_path: Path | None
         agents.append(agent)
         checkpoints.append(payload)
 
-    learner = build_population(agents, config)
+    learner = build_population(agents, all_runs[0].config)
     for row, payload in enumerate(checkpoints):
         if payload is not None:
             try:
@@ -216,7 +245,7 @@ def _train_locked(config: TrainConfig, seeds: list[int], rules_path: Path | None
             "; ".join(failures),
             hint="lower learning_rate (e.g. --set learning_rate=1e-4) or set max_grad_norm, "
                  "then start a new run; the other seeds finished")
-    return [summaries[seed] for seed in seeds]
+    return [summaries[run.config.seed] for run in all_runs]
 
 
 def _run_lockstep(learner: PopulationLearner, runs: list[SeedRun], progress: bool,
@@ -365,4 +394,4 @@ def default_population_dir(config: TrainConfig, seeds: list[int],
     return root / f"{base}-{n}"
 
 
-__all__ = ["default_population_dir", "train_population"]
+__all__ = ["SeedPlan", "default_population_dir", "train_population", "train_runs"]
