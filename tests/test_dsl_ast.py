@@ -30,7 +30,9 @@ def _made() -> list[tuple[object, object]]:
 def test_each_make_sets_every_field_of_its_class():
     for made, built in _made():
         fields = {f.name for f in dataclasses.fields(type(made))}
-        assert set(vars(made)) == fields, type(made).__name__
+        # nodes keep their fields in slots: a field `make` forgot is not there at all
+        assert not hasattr(made, "__dict__"), type(made).__name__
+        assert {f for f in fields if hasattr(made, f)} == fields, type(made).__name__
         assert made == built and hash(made) == hash(built)
         assert repr(made) == repr(built)
         assert made.span is SPAN

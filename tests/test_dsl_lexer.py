@@ -124,3 +124,35 @@ def test_positions_survive_a_bom_and_crlf():
     rule = tree.items[-1]
     assert (rule.span.line, rule.span.column, rule.span.end_line) == (2, 1, 3)
     assert (rule.consequents[0].term.span.line, rule.consequents[0].term.span.column) == (3, 13)
+
+
+# A small grammar where a token may begin with what a comment begins with ('#!'), or
+# with white space (INDENT): there the ignored text cannot be stepped over in one match.
+OVERLAP = r"""
+start: item*
+item: NAME | PRAGMA | "(" INDENT ")"
+NAME: /[a-z]+/
+PRAGMA: /#![a-z]+/
+INDENT: /\t+/
+COMMENT: /#[^\n]*/
+WS: /[ \t\n]+/
+%ignore WS
+%ignore COMMENT
+"""
+
+
+def test_ignored_text_is_stepped_over_only_where_no_token_could_begin():
+    ref = lark.Lark(OVERLAP, parser="lalr", lexer="contextual", maybe_placeholders=False)
+    ours = lark.Lark(OVERLAP, parser="lalr", lexer=KfrLexer, maybe_placeholders=False)
+    texts = ["a #!b # c\n d", "#!x\n#y\nz", "( \t)", "(\t)", "a\n\n  #c", "", "  # only",
+             "a ( \t)", "a $", "#!", "a\n#!b\t( x"]  # fmt: skip
+    for text in texts:
+        assert outcome(ours, text) == outcome(ref, text), text
+    # the kfr grammar has no such overlap: every state's scanner steps over in one match
+    parse_syntax(ROOT.joinpath("rules", "cartpole.kfr").read_text(encoding="utf-8"))
+    from kfdqn.dsl.parser import _parser
+
+    scanners = _parser().parser.lexer.by_accepts.values()
+    assert scanners and all(s.skip is not None for s in scanners)
+    overlapping = ours.parser.lexer.by_accepts.values()
+    assert any(s.skip is None for s in overlapping)

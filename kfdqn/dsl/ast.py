@@ -1,6 +1,8 @@
 """Typed syntax tree of a `.kfr` knowledge file.
 
-Every node is a frozen dataclass. Source positions (`span`) and the literal text of
+Every node is a frozen dataclass with slots (no per-node `__dict__`: a 10,000-rule
+file is some 200,000 nodes, and smaller ones are quicker to make, to read and for the
+garbage collector to walk). Source positions (`span`) and the literal text of
 numbers are carried for diagnostics and for the exporter, but they take no part in
 equality: two trees that say the same thing compare equal however they were laid out,
 which is what `loads(dumps(tree)) == tree` relies on.
@@ -60,7 +62,7 @@ _set = object.__setattr__
 # Leaves
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Name:
     """An identifier as written, e.g. an input, set, action or term name."""
 
@@ -75,7 +77,7 @@ class Name:
         return node
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Number:
     """A numeric literal. `text` is what the author wrote (kept for layout-preserving
     output); `value` is what it means."""
@@ -89,7 +91,7 @@ class Number:
 # Input expressions: what an input reads from the observation vector
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ObsIndex:
     """`obs[i]`"""
 
@@ -97,7 +99,7 @@ class ObsIndex:
     span: Span = _span_field()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ObsSlice:
     """`obs[a:b]` (Python slice semantics; either bound may be omitted). Only valid as
     the argument of a feature."""
@@ -110,7 +112,7 @@ class ObsSlice:
 FeatureFunc = Literal["min", "max", "mean"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Feature:
     """`min(obs[a:b])`, `max(...)`, `mean(...)`: a reduction over a slice."""
 
@@ -119,7 +121,7 @@ class Feature:
     span: Span = _span_field()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Abs:
     """`abs(EXPR)`"""
 
@@ -144,7 +146,7 @@ MEMBERSHIP_PARAMS: dict[str, tuple[str, ...]] = {
 """The parameter names of each membership function, in positional order."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Param:
     """One argument of a membership function; `name` is set when written as a keyword
     argument (`sigma=0.07`)."""
@@ -154,7 +156,7 @@ class Param:
     span: Span = _span_field()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class MembershipFn:
     """`gaussian(c, sigma)` and friends. `kind_span` covers the function's name."""
 
@@ -164,7 +166,7 @@ class MembershipFn:
     kind_span: Span = _span_field()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class SetDef:
     """`left = gaussian(-0.1, 0.07)` inside an input block. `learned` marks a set whose
     parameters were written back by training (`left = learned gaussian(...)`)."""
@@ -177,7 +179,7 @@ class SetDef:
     span: Span = _span_field()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Header:
     """`knowledge NAME [for ENV_ID]`"""
 
@@ -188,7 +190,7 @@ class Header:
     span: Span = _span_field()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Option:
     """`option NAME = VALUE`, a file-wide setting (e.g. `option or = max`)."""
 
@@ -199,7 +201,7 @@ class Option:
     span: Span = _span_field()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Input:
     """`input NAME = EXPR in [LO, HI] { SET = MF ... }`"""
 
@@ -215,7 +217,7 @@ class Input:
     """Comments after the last set, before the closing brace."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class OutputTerm:
     """`large = 1.0` inside an output block."""
 
@@ -226,7 +228,7 @@ class OutputTerm:
     span: Span = _span_field()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class OutputBlock:
     """`output { TERM = NUMBER ... default TERM }`; also the body of an action that
     declares its own terms."""
@@ -244,7 +246,7 @@ class OutputBlock:
     """Comments after the last entry, before the closing brace."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Action:
     """`action NAME = INDEX [{ own output terms }]`"""
 
@@ -263,7 +265,7 @@ class Action:
 Hedge = Literal["very", "somewhat"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Is:
     """`INPUT IS [NOT] [HEDGE ...] SET`. Hedges apply innermost-last as written:
     `very somewhat left` = very(somewhat(left))."""
@@ -286,7 +288,7 @@ class Is:
         return node
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Not:
     """`NOT (A)`"""
 
@@ -294,7 +296,7 @@ class Not:
     span: Span = _span_field()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class And:
     """`A AND B AND ...` (two or more operands, flattened)."""
 
@@ -302,7 +304,7 @@ class And:
     span: Span = _span_field()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Or:
     """`A OR B OR ...` (two or more operands, flattened). AND binds tighter."""
 
@@ -313,7 +315,7 @@ class Or:
 Antecedent = Is | Not | And | Or
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Consequent:
     """`ACTION IS TERM` or the learned form `ACTION IS TERM @ VALUE`, where TERM is the
     nearest declared term and VALUE the exact learned score (it wins over the term's
@@ -334,7 +336,7 @@ class Consequent:
         return node
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Rule:
     """`[rule NAME:] IF ANTECEDENT THEN CONSEQUENT [AND CONSEQUENT ...] [WITH WEIGHT]`"""
 
@@ -364,7 +366,7 @@ class Rule:
 Item = Header | Option | Input | Action | OutputBlock | Rule
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class KnowledgeFile:
     """A whole `.kfr` file: its items in the author's order, and comments after the last
     item."""

@@ -237,8 +237,8 @@ def _best_numpy(
     conditions: list[tuple[Antecedent, float]],
     or_max: bool,
 ) -> list[float]:
-    """The same as `_best_python`, vectorised; plain conjunctions (the common case) go
-    through one matrix product in log space."""
+    """The same as `_best_python`, vectorised; plain conjunctions (the common case) are
+    summed in log space."""
     import numpy as np
 
     points_SI = np.array(points, dtype=np.float64)
@@ -268,18 +268,33 @@ def _best_numpy(
         plain_cols.append(cols)
         plain_weight.append(weight)
     if plain_cols:
-        logs_SC = np.stack(atom_logs, axis=1)
-        counts_CR = np.zeros((len(atom_logs), len(plain_cols)))
-        n_R = np.array([len(cols) for cols in plain_cols], dtype=np.float64)
-        col_index = np.fromiter((c for cols in plain_cols for c in cols), dtype=np.intp)
-        rule_index = np.repeat(np.arange(len(plain_cols)), n_R.astype(np.intp))
-        np.add.at(counts_CR, (col_index, rule_index), 1.0)
-        log_w_R = np.log(np.maximum(np.array(plain_weight), 1e-300))
-        strength_SR = (logs_SC @ counts_CR + log_w_R) / n_R
-        # A weight of 0 never fires (log(1e-300) / n is not quite -inf).
-        strength_SR[:, np.array(plain_weight) <= 0.0] = -np.inf
-        best_S = np.maximum(best_S, np.exp(strength_SR.max(axis=1)))
+        # Per rule: the mean of its atoms' logs (and its weight's), as rows of atom logs
+        # gathered and summed, a block of rules at a time (no matrix product: numpy's
+        # BLAS would spend more CPU time on waking its threads than on the sums).
+        logs_CS = np.stack(atom_logs)
+        weights = np.array(plain_weight)
+        log_w = np.log(np.maximum(weights, 1e-300))
+        best_log_S = np.full(SAMPLES, -np.inf)
+        by_size: dict[int, list[int]] = {}
+        for r, cols in enumerate(plain_cols):
+            if weights[r] > 0.0:  # a weight of 0 never fires
+                by_size.setdefault(len(cols), []).append(r)
+        for n, rules in by_size.items():
+            cols_RN = np.array([plain_cols[r] for r in rules], dtype=np.intp)
+            log_w_R = log_w[rules]
+            for lo in range(0, len(rules), _BLOCK):
+                total_RS = logs_CS[cols_RN[lo : lo + _BLOCK, 0]]
+                for k in range(1, n):
+                    total_RS += logs_CS[cols_RN[lo : lo + _BLOCK, k]]
+                total_RS += log_w_R[lo : lo + _BLOCK, None]
+                total_RS /= n
+                np.maximum(best_log_S, total_RS.max(axis=0), out=best_log_S)
+        best_S = np.maximum(best_S, np.exp(best_log_S))
     return [float(v) for v in best_S]
+
+
+_BLOCK = 512
+"""Rules summed at a time by `_best_numpy` (a block of sums stays in the CPU's cache)."""
 
 
 def _plain_atoms(a: Antecedent) -> list[Is] | None:

@@ -5,8 +5,12 @@ take in its current state (so `min` is a keyword after `=` but a name after `IS`
 `KfrLexer` does exactly that, from the same two sources — the grammar's terminals
 (Lark's `LexerConf`) and the parser's own table, read at the first parse — but with one
 compiled alternation per distinct set of acceptable terminals, tried in Lark's order
-and with Lark's keyword rule, in a loop that makes each `Token` directly. No terminal
-is written down here: a change to the grammar changes what this lexer reads.
+and with Lark's keyword rule, in a loop that makes each `Token` directly. The ignored
+terminals (white space, comments) are skipped by the same match as the token after
+them, where that cannot change what is read: when no other terminal of the state can
+begin with a character an ignored one begins with (`_skip_head`; otherwise they are
+matched one by one, as Lark does). No terminal is written down here: a change to the
+grammar changes what this lexer reads.
 
 Where nothing the state accepts matches, the rest of the text is handed to Lark's own
 `ContextualLexer`, so every lexing error (and the token it names) is Lark's.
@@ -16,6 +20,8 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Collection, Iterator
+from re import _constants as sre_constants  # the parsed form of a regexp, as Lark reads it
+from re import _parser as sre_parse
 from typing import Any
 
 from lark.lexer import ContextualLexer, Lexer, LexerState, TerminalDef, Token
@@ -38,6 +44,132 @@ def _has_newline(regexp: str) -> bool:
         or "[^" in regexp
         or ("(?s" in regexp and "." in regexp)
     )
+
+
+_Items = Any  # a parsed regexp: a sequence of (opcode, argument) pairs
+
+
+def _parsed(regexp: str, flags: int) -> _Items:
+    return sre_parse.parse(regexp, flags)
+
+
+def _same(a: str, ch: str, flags: int) -> bool:
+    if flags & re.IGNORECASE:
+        return a.lower() == ch.lower() or a.upper() == ch.upper()
+    return a == ch
+
+
+_CATEGORIES = {
+    sre_constants.CATEGORY_DIGIT: r"\d", sre_constants.CATEGORY_NOT_DIGIT: r"\D",
+    sre_constants.CATEGORY_SPACE: r"\s", sre_constants.CATEGORY_NOT_SPACE: r"\S",
+    sre_constants.CATEGORY_WORD: r"\w", sre_constants.CATEGORY_NOT_WORD: r"\W",
+}  # fmt: skip
+
+
+def _in_set(items: _Items, ch: str, flags: int) -> bool | None:
+    """Whether `ch` is in a character class (None: cannot tell)."""
+    negate = False
+    found = False
+    for op, av in items:
+        if op is sre_constants.NEGATE:
+            negate = True
+        elif op is sre_constants.LITERAL:
+            found = found or _same(chr(av), ch, flags)
+        elif op is sre_constants.RANGE:
+            lo, hi = av
+            cases = {ch, ch.lower(), ch.upper()} if flags & re.IGNORECASE else {ch}
+            found = found or any(lo <= ord(c) <= hi for c in cases)
+        elif op is sre_constants.CATEGORY and av in _CATEGORIES:
+            found = found or re.match(_CATEGORIES[av], ch, flags) is not None
+        else:
+            return None
+    return found != negate
+
+
+def _may_start(items: _Items, ch: str, flags: int) -> tuple[bool, bool]:
+    """(whether a match of `items` may begin with `ch`, whether it may be empty), read
+    from the parsed regexp; "it may" wherever that cannot be told for sure."""
+    for op, av in items:
+        if op is sre_constants.LITERAL:
+            may, empty = _same(chr(av), ch, flags), False
+        elif op is sre_constants.IN:
+            inside = _in_set(av, ch, flags)
+            may, empty = inside is not False, False
+        elif op is sre_constants.SUBPATTERN:
+            _, add, remove, sub = av
+            may, empty = _may_start(sub, ch, (flags | add) & ~remove)
+        elif op is sre_constants.BRANCH:
+            ways = [_may_start(b, ch, flags) for b in av[1]]
+            may, empty = any(w[0] for w in ways), any(w[1] for w in ways)
+        elif op in (sre_constants.MAX_REPEAT, sre_constants.MIN_REPEAT,
+                    sre_constants.POSSESSIVE_REPEAT):  # fmt: skip
+            lo, _, sub = av
+            may, empty = _may_start(sub, ch, flags)
+            empty = empty or lo == 0
+        elif op is sre_constants.ATOMIC_GROUP:
+            may, empty = _may_start(av, ch, flags)
+        elif op is sre_constants.AT:  # ^, $, \b ...: nothing consumed
+            may, empty = False, True
+        else:  # any character, a lookaround, a back reference ...: assume it may
+            return True, False
+        if may:
+            return True, False
+        if not empty:
+            return False, False
+    return False, True
+
+
+def _first_chars(items: _Items, flags: int) -> set[str] | None:
+    """The characters a match of `items` can begin with, when they are a short list
+    (literals and small classes of literals or ranges); None otherwise."""
+    if not items:
+        return None
+    op, av = items[0]
+    if op is sre_constants.LITERAL:
+        chars = {chr(av)}
+    elif op is sre_constants.IN:
+        chars = set()
+        for iop, iav in av:
+            if iop is sre_constants.LITERAL:
+                chars.add(chr(iav))
+            elif iop is sre_constants.RANGE and iav[1] - iav[0] < 256:
+                chars.update(chr(c) for c in range(iav[0], iav[1] + 1))
+            else:
+                return None
+    elif op is sre_constants.SUBPATTERN:
+        _, add, remove, sub = av
+        return _first_chars(sub, (flags | add) & ~remove)
+    elif op is sre_constants.BRANCH:
+        ways = [_first_chars(b, flags) for b in av[1]]
+        return None if any(w is None for w in ways) else set().union(*ways)  # type: ignore[arg-type]
+    elif op in (sre_constants.MAX_REPEAT, sre_constants.POSSESSIVE_REPEAT) and av[0] >= 1:
+        return _first_chars(av[2], flags)
+    else:
+        return None
+    if flags & re.IGNORECASE:
+        chars |= {c.lower() for c in chars} | {c.upper() for c in chars}
+    return chars
+
+
+def _skip_head(ignored: list[TerminalDef], others: list[TerminalDef], flags: int) -> str | None:
+    """A regexp that skips a run of the ignored terminals, to put before the others, or
+    None when that could read a text otherwise than Lark does. Lark takes, at each
+    position, the first terminal (in its order) that matches; an ignored one is taken
+    wherever it matches if no other terminal can begin with a character it begins with.
+    The run is matched atomically, so a failed token is never looked for inside it."""
+    if not ignored:
+        return None
+    starts: set[str] = set()
+    for t in ignored:
+        chars = _first_chars(_parsed(t.pattern.to_regexp(), flags), flags)
+        if chars is None:
+            return None
+        starts |= chars
+    for t in others:
+        items = _parsed(t.pattern.to_regexp(), flags)
+        if any(_may_start(items, ch, flags)[0] for ch in starts):
+            return None
+    return "(?>(?:" + "|".join(t.pattern.to_regexp() for t in ignored) + ")*)"
 
 
 class _Keywords:
@@ -64,9 +196,11 @@ class _Scanner:
     """The terminals one parser state accepts (and the ignored ones), as Lark's
     `BasicLexer` would try them: sorted by priority, longest possible match, pattern
     length and name; a string terminal that a regexp terminal also matches (and with
-    flags it allows) is found through that terminal's `_Keywords`."""
+    flags it allows) is found through that terminal's `_Keywords`. With a `skip` (see
+    `_skip_head`), `match` also steps over the ignored text before the token, and
+    `skip` alone steps over ignored text that no token follows."""
 
-    __slots__ = ("match", "how")
+    __slots__ = ("match", "how", "skip")
 
     def __init__(self, terminals: list[TerminalDef], ignore: frozenset[str], flags: int) -> None:
         terminals = sorted(
@@ -90,7 +224,15 @@ class _Scanner:
             if unless:
                 keywords[regexp.name] = _Keywords(unless, flags)
         kept = [t for t in terminals if t.name not in embedded]
+        head = _skip_head([t for t in kept if t.name in ignore],
+                          [t for t in terminals if t.name not in ignore], flags)  # fmt: skip
+        self.skip: _Match | None = None
+        if head is not None:
+            self.skip = re.compile(head, flags).match
+            kept = [t for t in kept if t.name not in ignore]
         pattern = "|".join(f"(?P<{t.name}>{t.pattern.to_regexp()})" for t in kept)
+        if head is not None:
+            pattern = f"{head}(?:{pattern})"
         self.match: _Match = re.compile(pattern, flags).match
         # What else a match of each terminal needs: nothing (None, most tokens), or the
         # lines it may span counted, being skipped, the keyword rule (see `_How`).
@@ -167,13 +309,30 @@ class KfrLexer(Lexer):
             scanner = scanners.get(stack[-1]) or self._scanner(stack[-1])
             m = scanner.match(text, pos, end)
             if m is None:
+                if scanner.skip is not None:  # ignored text, then no token (or the end)
+                    after = scanner.skip(text, pos, end).end()  # type: ignore[union-attr]
+                    breaks = text.count("\n", pos, after)
+                    if breaks:
+                        line += breaks
+                        line_start = text.rindex("\n", pos, after) + 1
+                    pos = after
+                    if pos >= end:
+                        break
                 # Nothing this state accepts: Lark's lexer says why, from here.
                 counter.char_pos, counter.line = pos, line
                 counter.line_start_pos, counter.column = line_start, pos - line_start + 1
                 yield from self._lark().lex(lexer_state, parser_state)
                 return
             kind: str = m.lastgroup  # type: ignore[assignment]
-            start = pos
+            if scanner.skip is None:
+                start = pos
+            else:
+                start = m.start(kind)
+                if start != pos:  # the line breaks of the ignored text stepped over
+                    breaks = text.count("\n", pos, start)
+                    if breaks:
+                        line += breaks
+                        line_start = text.rindex("\n", pos, start) + 1
             pos = m.end()
             column = start - line_start + 1
             token_line = line
@@ -186,7 +345,7 @@ class KfrLexer(Lexer):
                         line_start = text.rindex("\n", start, pos) + 1
                 if how.ignore:
                     continue
-                value = m.group()
+                value = m.group(kind)
                 keywords = how.keywords
                 if keywords is not None:
                     memo = keywords.memo
@@ -194,7 +353,7 @@ class KfrLexer(Lexer):
                     if found is not None:
                         kind = found
             else:
-                value = m.group()
+                value = m.group(kind)
             tok = _new_str(Token, value)
             tok.type = kind
             tok.value = value
