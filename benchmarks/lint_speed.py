@@ -127,9 +127,12 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         cwd = Path(tmp)
-        # One untimed run first: it fills the per-user grammar cache a real user has.
+        # One untimed run first: it fills the per-user grammar cache a real user has
+        # (with the PYTHONPATH the timed runs use, so an older checkout given through
+        # PYTHONPATH has its own grammar's cache filled too).
         warm = lint_command() + [str(ROOT / "rules" / "cartpole.kfr")]
-        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        env = dict(os.environ)
+        env.setdefault("PYTHONPATH", str(ROOT))
         subprocess.run(warm, cwd=cwd, capture_output=True, env=env)
         load_before = os.getloadavg()
         generated = {}

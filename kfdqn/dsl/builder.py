@@ -143,7 +143,13 @@ def _int(tok: Any, what: str) -> int:
 def _nested(node: Any, operands: Sequence[Any]) -> Any:
     """Record the depth of a compound condition; TooDeep past MAX_NESTING."""
     state = current.get()
-    depth = 1 + max(state.depth.get(id(o), 1) for o in operands)
+    depths = state.depth
+    deepest = 1  # a plain condition (`x IS s`) is one level
+    for o in operands:
+        d = depths.get(id(o), 1)
+        if d > deepest:
+            deepest = d
+    depth = 1 + deepest
     if depth > MAX_NESTING:
         raise TooDeep(node.span)
     state.depth[id(node)] = depth
@@ -273,22 +279,16 @@ class Builder:
 
     # ---------------------------------------------------------------- rules
     def rule(self, c: list) -> Rule:
-        # [rule_head] IF antecedent THEN consequents [WITH NUMBER]
+        # [RULE NAME COLON] IF antecedent THEN consequents [WITH NUMBER]
+        first = tok_span(c[0])  # where the rule starts: RULE, or IF
         name = None
-        first = None
-        if type(c[0]) is tuple:
-            name, first = c[0]
-            c = c[1:]
-        if first is None:
-            first = tok_span(c[0])
+        if c[0].type == "RULE":
+            name = _name(c[1])
+            c = c[3:]
         consequents: tuple[Consequent, ...] = c[3]
         weight = _number(c[5]) if len(c) > 4 else None
         last = weight.span if weight is not None else consequents[-1].span
         return _make_rule(c[1], consequents, name, weight, join(first, last))
-
-    def rule_head(self, c: list) -> tuple[Name, Span]:
-        # RULE NAME COLON: the name, and where the rule starts
-        return _name(c[1]), tok_span(c[0])
 
     def or_expr(self, c: list) -> Or:
         return _nested(Or(tuple(c), join(c[0].span, c[-1].span)), c)
@@ -322,9 +322,16 @@ class Builder:
                 else:
                     words.append(tok.value.lower())
             hedges = tuple(words)
-        first, last = tok_span(c[0]), tok_span(c[-1])
-        return _make_is(_make_name(c[0].value, first), _make_name(c[-1].value, last),
-                        hedges, negated, join(first, last))  # type: ignore[arg-type]  # fmt: skip
+        # the spans made here, not by tok_span and join: this runs once per condition
+        a, b = c[0], c[-1]
+        first = _tuple_new(Span, (a.line, a.column, a.end_line, a.end_column,
+                                  a.start_pos, a.end_pos))  # fmt: skip
+        last = _tuple_new(Span, (b.line, b.column, b.end_line, b.end_column,
+                                 b.start_pos, b.end_pos))  # fmt: skip
+        whole = _tuple_new(Span, (a.line, a.column, b.end_line, b.end_column,
+                                  a.start_pos, b.end_pos))  # fmt: skip
+        return _make_is(_make_name(a.value, first), _make_name(b.value, last),
+                        hedges, negated, whole)  # type: ignore[arg-type]  # fmt: skip
 
     def consequents(self, c: list) -> tuple[Consequent, ...]:
         return tuple(c)

@@ -76,7 +76,7 @@ def _expected_in(error: Exception, names: Sequence[str]) -> set[str]:
     if state is None or "NAME" not in out:
         return out
     goes_on = state.parse_conf.states[state.position]
-    if "is_expr" in goes_on:
+    if "not_expr" in goes_on:  # a condition (`NAME IS ...`, NOT, a parenthesis) may start
         out.discard("NAME")
         out.add("CONDITION")
     elif "consequents" in goes_on:
