@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Collection, Iterator
+from functools import lru_cache
 from re import _constants as sre_constants  # the parsed form of a regexp, as Lark reads it
 from re import _parser as sre_parse
 from typing import Any
@@ -49,7 +50,9 @@ def _has_newline(regexp: str) -> bool:
 _Items = Any  # a parsed regexp: a sequence of (opcode, argument) pairs
 
 
+@lru_cache(maxsize=None)
 def _parsed(regexp: str, flags: int) -> _Items:
+    """The parsed form of a terminal's regexp (each is read for many parser states)."""
     return sre_parse.parse(regexp, flags)
 
 
