@@ -159,6 +159,9 @@ def main() -> None:
                 round(load_before[0], 2),
                 round(os.getloadavg()[0], 2),
             ],
+            # Without cached bytecode every run compiles kfdqn's modules again (an
+            # installed package has its .pyc files): that is part of what is timed.
+            "python_dont_write_bytecode": bool(os.environ.get("PYTHONDONTWRITEBYTECODE")),
             "python": platform.python_version(),
             "lark": lark.__version__,
             "cpus": os.cpu_count(),
