@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Collection, Iterator
-from functools import lru_cache
+from functools import cache
 from re import _constants as sre_constants  # the parsed form of a regexp, as Lark reads it
 from re import _parser as sre_parse
 from typing import Any
@@ -50,7 +50,7 @@ def _has_newline(regexp: str) -> bool:
 _Items = Any  # a parsed regexp: a sequence of (opcode, argument) pairs
 
 
-@lru_cache(maxsize=None)
+@cache
 def _parsed(regexp: str, flags: int) -> _Items:
     """The parsed form of a terminal's regexp (each is read for many parser states)."""
     return sre_parse.parse(regexp, flags)
@@ -122,6 +122,14 @@ def _may_start(items: _Items, ch: str, flags: int) -> tuple[bool, bool]:
     return False, True
 
 
+@cache
+def _may_begin_with(regexp: str, flags: int, chars: frozenset[str]) -> bool:
+    """Whether a match of `regexp` may begin with one of `chars` (asked once per
+    terminal, not once per parser state)."""
+    items = _parsed(regexp, flags)
+    return any(_may_start(items, ch, flags)[0] for ch in chars)
+
+
 def _first_chars(items: _Items, flags: int) -> set[str] | None:
     """The characters a match of `items` can begin with, when they are a short list
     (literals and small classes of literals or ranges); None otherwise."""
@@ -168,10 +176,9 @@ def _skip_head(ignored: list[TerminalDef], others: list[TerminalDef], flags: int
         if chars is None:
             return None
         starts |= chars
-    for t in others:
-        items = _parsed(t.pattern.to_regexp(), flags)
-        if any(_may_start(items, ch, flags)[0] for ch in starts):
-            return None
+    begins = frozenset(starts)
+    if any(_may_begin_with(t.pattern.to_regexp(), flags, begins) for t in others):
+        return None
     return "(?>(?:" + "|".join(t.pattern.to_regexp() for t in ignored) + ")*)"
 
 
