@@ -1,14 +1,14 @@
 """The learnable numbers of N seeds as rows of one tensor, and the ops that use them.
 
 Every seed of a population has the same networks; seed k's parameters (its Q-network,
-and for KFDQN its learning rules θ⁻) are row k of one [N, P] tensor (`RowParameters`).
+and for KFDQN its learning rules θ⁻) are row k of one [N, P] table (`RowParameters`).
 A network's weights are views into that row (`[N, out, in]`), a forward pass over all
-seeds is one batched matmul per layer (`StackedNetwork`), the backward pass fills one
-[N, P] gradient, and Adam (`RowAdam`) is a handful of elementwise ops on the whole
-table, with each row's own step count. Rows never mix: every op here works row by row
-(batched matmuls, reductions over a row's own batch, elementwise updates), so a seed's
-numbers do not depend on which other seeds share the table
-(tests/test_population.py checks it on seeds in different company).
+seeds is one batched matmul per layer (`StackedNetwork`), the backward pass gives one
+[N, P] gradient, and Adam (`RowAdam`) is torch's fused kernel over the rows, each
+with its own step count. Rows never mix: every op here works row by row (batched
+matmuls, reductions over a row's own batch, elementwise updates), so a seed's numbers
+do not depend on which other seeds share the table (tests/test_population.py checks
+it on seeds in different company; docs/population.md says what that took).
 """
 
 from __future__ import annotations
@@ -48,23 +48,18 @@ class RowParameters:
     """Named tensors of N seeds packed as one [N, P] table (row k: seed k's values).
 
     `table_NP` is a leaf tensor; `views()` gives each named tensor as a [N, *shape]
-    view of it, so autograd sums the gradients of every view into `table_NP.grad`."""
+    view of it, and `gradient(loss)` the loss's gradient as one [N, P] table. `groups`
+    (lists of names; default: all in one) each start on an `ALIGN` boundary."""
 
     def __init__(self, rows: Sequence[dict[str, torch.Tensor]], requires_grad: bool,
                  groups: Sequence[Sequence[str]] | None = None) -> None:
         first = rows[0]
-        names = list(first)
-        self.groups: list[tuple[int, int]] = []
-        """Column ranges [start, end) of the named groups (e.g. Q-network, knowledge),
-        each starting on a 64-byte boundary of the row (`ALIGN` floats)."""
         self.slots: list[Slot] = []
         start = 0
-        for group in (groups or [names]):
-            group_start = start
+        for group in (groups or [list(first)]):
             for name in group:
                 self.slots.append(Slot(name, start, tuple(first[name].shape)))
                 start += first[name].numel()
-            self.groups.append((group_start, start))
             start = -(-start // ALIGN) * ALIGN  # the next group starts aligned
         self.width = start
         with torch.no_grad():
