@@ -110,7 +110,7 @@ def plot(curve: list[dict], path: Path) -> None:
     figure, axis = plt.subplots(figsize=(6, 4))
     axis.plot(seeds, [row["wall_s"] for row in curve], "o-", label="one population")
     one = curve[0]["wall_s"] / curve[0]["n_seeds"]
-    axis.plot(seeds, [one * n for n in seeds], "--", label="one seed × N (one by one)")
+    axis.plot(seeds, [one * n for n in seeds], "--", label="N × the one-seed run (one by one)")
     axis.set_xlabel("seeds")
     axis.set_ylabel("wall time (s)")
     axis.set_title("KFDQN, CartPole-v0: N seeds in one process")
