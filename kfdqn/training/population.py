@@ -31,15 +31,14 @@ import numpy as np
 import torch
 
 from kfdqn.agents import build_agent
-from kfdqn.atomic import atomic_write_bytes, atomic_write_text
-from kfdqn.config import TrainConfig, dumps_toml
+from kfdqn.atomic import atomic_write_text
+from kfdqn.config import TrainConfig
 from kfdqn.config.algorithms import needs_rules
 from kfdqn.envs.lookup import make_env
 from kfdqn.errors import KfdqnError, TrainingDiverged, UsageError
 from kfdqn.population import PopulationLearner, build_population
 from kfdqn.rundir import (
     CHECKPOINT_DIR,
-    CONFIG_NAME,
     LEARNED_NAME,
     LOCK_NAME,
     METRICS_NAME,
@@ -56,13 +55,17 @@ from kfdqn.training.progress import TrainingProgress
 from kfdqn.training.run import (
     RunDirExistsError,
     actions_unfavoured,
+    check_rules_unchanged,
+    checkpoint_payload,
     compile_rules,
     env_spaces,
+    free_run_dir,
     load_rules,
     obs_bounds,
     read_records,
+    restore_env_random,
     run_summary,
-    sha256_hex,
+    start_run_dir,
     truncate_metrics,
     write_learned_rules,
 )
@@ -191,26 +194,15 @@ def _train_locked(plans: list[SeedPlan], progress: bool, stack: ExitStack
                         if plan.rules_path and not resume else None)
         if resume:
             payload = load_checkpoint(run_dir / CHECKPOINT_DIR)
-            recorded = payload.get("rules_sha256")
-            if recorded is not None and recorded != sha256_hex(rules_bytes):
-                raise CheckpointError(
-                    f"{run_dir / RULES_NAME} has changed since the checkpoint was written; a "
-                    "run resumes only with the rules it trained on",
-                    hint=f"put those rules back in {run_dir / RULES_NAME}")
+            check_rules_unchanged(payload, rules_bytes, run_dir / RULES_NAME)
             torch_rng = payload["torch_rng"]
-            env_random = getattr(env.unwrapped, "np_random", None)
-            if env_random is not None and payload.get("env_np_random") is not None:
-                env_random.bit_generator.state = payload["env_np_random"]
+            restore_env_random(env, payload)
             rules_source = payload.get("rules_source")
             start, steps = int(payload["episode"]), int(payload["env_steps"])
             wall = float(payload["wall_time"])
             truncate_metrics(metrics_path, start)
         else:
-            (run_dir / CHECKPOINT_DIR).mkdir(parents=True, exist_ok=True)
-            atomic_write_text(run_dir / CONFIG_NAME, dumps_toml(seed_config))
-            if knowledge is not None:
-                atomic_write_bytes(run_dir / RULES_NAME, rules_bytes)
-            atomic_write_bytes(metrics_path, b"")
+            start_run_dir(run_dir, seed_config, rules_bytes if knowledge is not None else None)
         metrics_file = stack.enter_context(open(metrics_path, "a", encoding="utf-8"))  # noqa: SIM115 - closed by the stack
         all_runs.append(SeedRun(seed_config, run_dir, env, metrics_file, start, steps, wall,
                                 torch_rng, rules_source, rules_bytes,
@@ -353,18 +345,10 @@ def _end_episode(learner: PopulationLearner, row: int, run: SeedRun, terminated:
 
 def _checkpoint(run: SeedRun, agent, wall: float) -> None:
     """The seed's checkpoint, exactly as a single run writes it, and its learned.kfr."""
-    env_random = getattr(run.env.unwrapped, "np_random", None)
     uses_rules = needs_rules(run.config.algo)
-    save_checkpoint(run.run_dir / CHECKPOINT_DIR, {
-        "episode": run.episode,
-        "env_steps": run.env_steps,
-        "wall_time": wall,
-        "agent": agent.state_dict(),
-        "torch_rng": run.torch_rng,
-        "env_np_random": env_random.bit_generator.state if env_random is not None else None,
-        "rules_source": run.rules_source,
-        "rules_sha256": sha256_hex(run.rules_bytes) if uses_rules else None,
-    })
+    save_checkpoint(run.run_dir / CHECKPOINT_DIR, checkpoint_payload(
+        run.episode, run.env_steps, wall, agent, run.torch_rng, run.env, run.rules_source,
+        run.rules_bytes if uses_rules else None))
     run.last_checkpoint = run.episode
     if uses_rules:
         write_learned_rules(run.run_dir, agent, run.rules_bytes.decode("utf-8"))
@@ -386,12 +370,7 @@ def _finish(run: SeedRun, agent) -> dict[str, Any]:
 def default_population_dir(config: TrainConfig, seeds: list[int],
                            root: Path = Path("runs")) -> Path:
     """`runs/<algo>-<env>-seeds<first>-<last>-<n>` with the first free n."""
-    safe_env = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in config.env_id)
-    base = f"{config.algo}-{safe_env}-seeds{seeds[0]}-{seeds[-1]}"
-    n = 1
-    while (root / f"{base}-{n}").exists():
-        n += 1
-    return root / f"{base}-{n}"
+    return free_run_dir(root, config, f"seeds{seeds[0]}-{seeds[-1]}")
 
 
 __all__ = ["SeedPlan", "default_population_dir", "train_population", "train_runs"]

@@ -130,6 +130,56 @@ def truncate_metrics(path: Path, keep_lines: int) -> None:
     atomic_write_bytes(path, kept)
 
 
+def check_rules_unchanged(payload: dict[str, Any], rules_bytes: bytes, run_rules: Path
+                          ) -> None:
+    """Refuse to resume when the run's rules.kfr is not the text the checkpoint was
+    trained on. Said before the state is loaded: edited rules may load without error
+    (same shapes) and silently train other knowledge than the checkpoint's."""
+    recorded = payload.get("rules_sha256")
+    if recorded is not None and recorded != sha256_hex(rules_bytes):
+        raise CheckpointError(
+            f"{run_rules} has changed since the checkpoint was written; a run "
+            "resumes only with the rules it trained on",
+            hint=f"put those rules back in {run_rules}; to train edited rules, start "
+                 "a new run (`kfdqn train --rules FILE --out NEW_DIR`)")
+
+
+def restore_env_random(env, payload: dict[str, Any]) -> None:
+    """Put the env's `np_random` back where the checkpoint left it."""
+    env_random = getattr(env.unwrapped, "np_random", None)
+    if env_random is not None and payload.get("env_np_random") is not None:
+        env_random.bit_generator.state = payload["env_np_random"]
+
+
+def checkpoint_payload(next_episode: int, env_steps: int, wall: float, agent, torch_rng,
+                       env, rules_source: str | None, rules_bytes: bytes | None
+                       ) -> dict[str, Any]:
+    """What `checkpoints/last.pt` holds (kfdqn.rundir.checkpoint); `rules_bytes` is None
+    for a run without rules."""
+    env_random = getattr(env.unwrapped, "np_random", None)
+    return {
+        "episode": next_episode,
+        "env_steps": env_steps,
+        "wall_time": wall,
+        "agent": agent.state_dict(),
+        "torch_rng": torch_rng,
+        "env_np_random": env_random.bit_generator.state if env_random is not None else None,
+        "rules_source": rules_source,
+        # What `check_rules_unchanged` compares the run's rules.kfr against.
+        "rules_sha256": sha256_hex(rules_bytes) if rules_bytes is not None else None,
+    }
+
+
+def start_run_dir(out_dir: Path, config: TrainConfig, rules_bytes: bytes | None) -> None:
+    """A fresh run directory's files: checkpoints/, config.toml, rules.kfr (runs with
+    rules) and an empty metrics.jsonl."""
+    (out_dir / CHECKPOINT_DIR).mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out_dir / CONFIG_NAME, dumps_toml(config))
+    if rules_bytes is not None:
+        atomic_write_bytes(out_dir / RULES_NAME, rules_bytes)
+    atomic_write_bytes(out_dir / METRICS_NAME, b"")
+
+
 def run_summary(config: TrainConfig, run_dir: Path, records: list[dict[str, Any]],
              learned: Path | None, rules_source: str | None,
              actions_unfavoured: list[str] | None) -> dict[str, Any]:
@@ -248,15 +298,7 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
         start_episode, env_steps, wall_offset = 0, 0, 0.0
         if resume:
             payload = load_checkpoint(checkpoints)
-            recorded = payload.get("rules_sha256")
-            if recorded is not None and recorded != sha256_hex(rules_bytes):
-                # Said before the state is loaded: edited rules may load without error
-                # (same shapes) and silently train other knowledge than the checkpoint's.
-                raise CheckpointError(
-                    f"{run_rules} has changed since the checkpoint was written; a run "
-                    "resumes only with the rules it trained on",
-                    hint=f"put those rules back in {run_rules}; to train edited rules, start "
-                         "a new run (`kfdqn train --rules FILE --out NEW_DIR`)")
+            check_rules_unchanged(payload, rules_bytes, run_rules)
             try:
                 agent.load_state_dict(payload["agent"])
             except (KeyError, ValueError, RuntimeError) as error:
@@ -266,37 +308,21 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
                     hint=f"was {out_dir / CONFIG_NAME} (or {run_rules}) edited since it was "
                          "written? Put it back, or start a new run") from None
             torch.set_rng_state(payload["torch_rng"])
-            env_random = getattr(env.unwrapped, "np_random", None)
-            if env_random is not None and payload.get("env_np_random") is not None:
-                env_random.bit_generator.state = payload["env_np_random"]
+            restore_env_random(env, payload)
             rules_source = payload.get("rules_source")
             start_episode = int(payload["episode"])
             env_steps = int(payload["env_steps"])
             wall_offset = float(payload["wall_time"])
             truncate_metrics(metrics_path, start_episode)
         else:
-            checkpoints.mkdir(parents=True, exist_ok=True)
-            atomic_write_text(out_dir / CONFIG_NAME, dumps_toml(config))
-            if uses_rules:
-                atomic_write_bytes(run_rules, rules_bytes)
-            atomic_write_bytes(metrics_path, b"")
+            start_run_dir(out_dir, config, rules_bytes if uses_rules else None)
 
         last_checkpoint = {"episode": start_episode if resume else None}
 
         def checkpoint(next_episode: int, steps: int, wall: float) -> None:
-            env_random = getattr(env.unwrapped, "np_random", None)
-            save_checkpoint(checkpoints, {
-                "episode": next_episode,
-                "env_steps": steps,
-                "wall_time": wall,
-                "agent": agent.state_dict(),
-                "torch_rng": torch.get_rng_state(),
-                "env_np_random": env_random.bit_generator.state if env_random is not None
-                else None,
-                "rules_source": rules_source,
-                # What the resume check above compares the run's rules.kfr against.
-                "rules_sha256": sha256_hex(rules_bytes) if uses_rules else None,
-            })
+            save_checkpoint(checkpoints, checkpoint_payload(
+                next_episode, steps, wall, agent, torch.get_rng_state(), env, rules_source,
+                rules_bytes if uses_rules else None))
             last_checkpoint["episode"] = next_episode
             if uses_rules:
                 # Export hook (kfdqn.export): learned.kfr follows every checkpoint, so a
@@ -353,8 +379,13 @@ def sha256_hex(data: bytes) -> str:
 
 def default_run_dir(config: TrainConfig, root: Path = Path("runs")) -> Path:
     """`runs/<algo>-<env>-s<seed>-<n>` with the first free n."""
+    return free_run_dir(root, config, f"s{config.seed}")
+
+
+def free_run_dir(root: Path, config: TrainConfig, tag: str) -> Path:
+    """`root/<algo>-<env>-<tag>-<n>` with the first n that names no existing path."""
     safe_env = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in config.env_id)
-    base = f"{config.algo}-{safe_env}-s{config.seed}"
+    base = f"{config.algo}-{safe_env}-{tag}"
     n = 1
     while (root / f"{base}-{n}").exists():
         n += 1
