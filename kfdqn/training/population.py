@@ -30,7 +30,6 @@ from typing import IO, Any
 import numpy as np
 import torch
 
-from kfdqn.agents import build_agent
 from kfdqn.atomic import atomic_write_text
 from kfdqn.config import TrainConfig
 from kfdqn.config.algorithms import needs_rules
@@ -61,10 +60,10 @@ from kfdqn.training.run import (
     env_spaces,
     free_run_dir,
     load_rules,
-    obs_bounds,
     read_records,
     restore_env_random,
     run_summary,
+    seeded_agent,
     start_run_dir,
     truncate_metrics,
     write_learned_rules,
@@ -182,11 +181,8 @@ def _train_locked(plans: list[SeedPlan], progress: bool, stack: ExitStack
                 tree = load_rules(seed_rules_path, env)
             rules_bytes = Path(seed_rules_path).read_bytes()
             knowledge = compile_rules(tree, n_actions, obs_dim, seed_config)
-        torch.manual_seed(seed_config.seed)
-        agent_rng = np.random.default_rng(np.random.SeedSequence([seed_config.seed, 1]))
-        agent = build_agent(seed_config, obs_dim, n_actions, agent_rng, knowledge,
-                            obs_bounds(env))
-        torch_rng = torch.get_rng_state()
+        agent = seeded_agent(seed_config, obs_dim, n_actions, knowledge, env)
+        torch_rng = torch.get_rng_state()  # as a single run's checkpoint records it
         metrics_path = run_dir / METRICS_NAME
         payload = None
         start, steps, wall = 0, 0, 0.0

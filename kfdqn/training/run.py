@@ -130,6 +130,15 @@ def truncate_metrics(path: Path, keep_lines: int) -> None:
     atomic_write_bytes(path, kept)
 
 
+def seeded_agent(config: TrainConfig, obs_dim: int, n_actions: int, knowledge, env):
+    """The run's agent, built from its seed alone: torch's global RNG seeded with it for
+    the network init (left in that state, which the checkpoint records), the agent's
+    own numpy RNG from (seed, 1)."""
+    torch.manual_seed(config.seed)
+    agent_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 1]))
+    return build_agent(config, obs_dim, n_actions, agent_rng, knowledge, obs_bounds(env))
+
+
 def check_rules_unchanged(payload: dict[str, Any], rules_bytes: bytes, run_rules: Path
                           ) -> None:
     """Refuse to resume when the run's rules.kfr is not the text the checkpoint was
@@ -288,10 +297,7 @@ def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, r
             rules_bytes = Path(rules_path).read_bytes()
             knowledge = compile_rules(tree, n_actions, obs_dim, config)
 
-        torch.manual_seed(config.seed)
-        agent_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 1]))
-        agent = build_agent(config, obs_dim, n_actions, agent_rng, knowledge,
-                            obs_bounds(env))
+        agent = seeded_agent(config, obs_dim, n_actions, knowledge, env)
 
         checkpoints = out_dir / CHECKPOINT_DIR
         metrics_path = out_dir / METRICS_NAME
