@@ -149,10 +149,15 @@ def compare(env: str, algo: str, seeds: list[int], raw: Path) -> dict:
     return {"env": env, "algo": algo, "rows": rows}
 
 
+def _number(value: float) -> str:
+    return f"{value:,.0f}" if abs(value) >= 1000 else f"{value:.4g}"
+
+
 def _cell(stats: dict) -> str:
     if stats["median"] is None:
         return "—"
-    return f"{stats['median']:.4g} [{stats['q1']:.4g}–{stats['q3']:.4g}]"
+    return (f"{_number(stats['median'])} [{_number(stats['q1'])}–"
+            f"{_number(stats['q3'])}]")
 
 
 def render(results: dict) -> str:
@@ -192,7 +197,13 @@ def main() -> None:
     parser.add_argument("--algos", default="kfdqn,dqn")
     parser.add_argument("--out", type=Path,
                         default=ROOT / "benchmarks" / "results" / "population" / "learning")
+    parser.add_argument("--render", action="store_true",
+                        help="only write DIR/results.md again from DIR/results.json")
     args = parser.parse_args()
+    if args.render:
+        (args.out / "results.md").write_text(
+            render(json.loads((args.out / "results.json").read_text())))
+        return
     seeds = parse_seeds(args.seeds)
     import gymnasium
     import torch
