@@ -13,6 +13,7 @@ The baseline and the check avoid compiling the whole file into a module: for a
 
 from __future__ import annotations
 
+import functools
 import gc
 import math
 from dataclasses import dataclass, field
@@ -132,9 +133,10 @@ def export_text(
 def _export_text(source_text: str, knowledge: FuzzyKnowledge, filename: str) -> ExportResult:
     bom = BOM if source_text.startswith(BOM) else ""
     text = source_text[len(bom):]
-    tree, before = parse(text, filename)
+    tree, before = _parsed_source(text, filename)
     if tree is None or has_errors(before):
-        raise DiagnosticsError(f"{filename}: {summary(before)}", before, {filename: text})
+        raise DiagnosticsError(f"{filename}: {summary(before)}", list(before),
+                               {filename: text})
     import torch
 
     if knowledge.theta.dtype != torch.float32:
@@ -170,6 +172,15 @@ def _export_text(source_text: str, knowledge: FuzzyKnowledge, filename: str) -> 
         plan.changed_consequents, plan.added_consequents, plan.changed_sets,
         plan.declared_actions,
     )
+
+
+@functools.lru_cache(maxsize=4)
+def _parsed_source(text: str, filename: str):
+    """`parse(text, filename)`, kept for the last few texts: training exports the same
+    rules.kfr at every checkpoint, and the tree is immutable (frozen nodes) and only
+    read here."""
+    tree, diagnostics = parse(text, filename)
+    return tree, tuple(diagnostics)
 
 
 def _patched(text: str, plan, filename: str):

@@ -412,6 +412,11 @@ class StackedKFDQN(StackedDQN):
         guided = [agent.stage == "guided" for agent in self.agents]
         self.guided_N = torch.tensor(guided)
         self.any_guided, self.all_guided = any(guided), all(guided)
+        # Which acting values some row may need (`act`): its controller's.
+        hybrid_stage = [(agent.controller, agent.stage == "hybrid") for agent in self.agents]
+        self.uses = {"q": any(name == "q" for name, _ in hybrid_stage),
+                     "rules": any(name == "rules" and late for name, late in hybrid_stage),
+                     "hybrid": any(name != "q" and late for name, late in hybrid_stage)}
         self.m_N1 = torch.tensor([[float(agent.m)] for agent in self.agents])
 
     def end_episode(self, row: int) -> dict[str, Any]:
@@ -467,17 +472,23 @@ class StackedKFDQN(StackedDQN):
 
     def act(self, obs_ND: np.ndarray) -> np.ndarray:
         zeta_NR = self._zeta_rows(obs_ND)
+        # Only what some row's controller may use this episode is computed (in the
+        # guided stage, no row needs Q at all).
+        written_N = hybrid_N = greedy_N = None
         with torch.no_grad():
             zeta_t = torch.from_numpy(zeta_NR)
             scores_NA = torch.bmm(self.guide_NAR, zeta_t.unsqueeze(2)).squeeze(2)
-            written_N = (zeta_t @ self.written_AR.T).argmax(dim=1).numpy()
-            q_NA = self._q_values(obs_ND)
             af_N = scores_NA.argmax(dim=1).numpy()
-            h1, h2 = self.config.h1, self.config.h2
-            mixed_NA = (h1 * torch.softmax(self.score_scale * scores_NA, dim=1)
-                        + h2 * torch.softmax(q_NA, dim=1))
-            hybrid_N = mixed_NA.argmax(dim=1).numpy()
-            greedy_N = q_NA.argmax(dim=1).numpy()
+            if self.uses["rules"]:
+                written_N = (zeta_t @ self.written_AR.T).argmax(dim=1).numpy()
+            if self.uses["q"] or self.uses["hybrid"]:
+                q_NA = self._q_values(obs_ND)
+                greedy_N = q_NA.argmax(dim=1).numpy()
+            if self.uses["hybrid"]:
+                h1, h2 = self.config.h1, self.config.h2
+                mixed_NA = (h1 * torch.softmax(self.score_scale * scores_NA, dim=1)
+                            + h2 * torch.softmax(q_NA, dim=1))
+                hybrid_N = mixed_NA.argmax(dim=1).numpy()
         self._zeta_obs_NR, self._af_obs_N = zeta_NR, af_N
         actions = np.empty(self.n_rows, dtype=np.int64)
         for row, agent in enumerate(self.agents):
