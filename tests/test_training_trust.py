@@ -203,3 +203,32 @@ def test_uninformative_evidence_drops_the_rules_from_qs_target():
     assert agent.trust.uninformative
     agent.begin_episode(1)
     assert agent.m == 1.0 and agent.leader == "q"
+
+
+def test_the_q_controller_acts_with_q_alone_whatever_leads():
+    """An episode given to `q` is Q's (ε-greedy argmax Q), also while the hybrid or
+    the rules lead: the trust judges Q by these episodes."""
+    import numpy as np
+    import torch
+
+    from kfdqn.agents import build_agent
+    from kfdqn.config import default_config
+    from kfdqn.envs.lookup import make_env
+    from kfdqn.training.run import compile_rules, load_rules, obs_bounds
+
+    rules = Path(__file__).resolve().parents[1] / "rules" / "cartpole.kfr"
+    config = default_config("CartPole-v0", "kfdqn")
+    config.exploration_initial_eps = config.exploration_final_eps = 0.0
+    env = make_env("CartPole-v0")
+    knowledge = compile_rules(load_rules(rules, env), 2, 4, config)
+    torch.manual_seed(0)
+    agent = build_agent(config, 4, 2, np.random.default_rng(0), knowledge, obs_bounds(env))
+    agent.begin_episode(config.guided_episodes)  # stage 2; nothing played yet
+    agent.controller = "q"
+    assert agent.leader != "q"  # the hybrid leads while Q has no evidence
+    observations = np.random.default_rng(1).normal(0, 0.2, size=(200, 4)).astype(np.float32)
+    for obs in observations:
+        assert agent.act(obs) == agent.greedy_action(obs, policy="q")
+    # …and the hybrid leader really acts otherwise somewhere here, so the test can fail
+    assert any(agent.greedy_action(obs) != agent.greedy_action(obs, policy="q")
+               for obs in observations)

@@ -341,7 +341,12 @@ class KFDQNAgent(DQNAgent):
     # -- acting ---------------------------------------------------------------------------
     def act(self, obs: np.ndarray) -> int:
         if self.controller == "q":
-            return DQNAgent.act(self, obs)
+            # ε-greedy on Q alone, as a DQN explores. Not `DQNAgent.act`: its greedy
+            # step calls `self.greedy_action`, which here acts as the leading controller,
+            # so Q's episodes were the leader's until this was found (docs/algorithm.md).
+            if self.rng.random() < self.epsilon:
+                return int(self.rng.integers(self.n_actions))
+            return _argmax(self._q_values_A(obs))
         if self.controller == "rules" and self.stage == "hybrid":
             return self._written_action(obs)
         p = self.rng.random()
