@@ -109,17 +109,12 @@ def register(app: typer.Typer) -> None:
 
 def _train(config, rules: Path | None, run_dir: Path, resume: bool, quiet: bool,
            tensorboard: bool = False) -> dict:
-    """`kfdqn.training.run.train`, with Ctrl-C turned into how to carry on: the run
-    directory keeps its last checkpoint, and --resume continues from it."""
-    from kfdqn.errors import Interrupted
+    """`kfdqn.training.run.train`, interruptible with Ctrl-C (`_interruptible`)."""
     from kfdqn.training.run import train
 
-    try:
-        return train(config, rules, run_dir, resume=resume, progress=not quiet,
-                     tensorboard=tensorboard)
-    except KeyboardInterrupt:
-        raise Interrupted(f"interrupted; {run_dir} keeps what its last checkpoint saved",
-                          hint=f"continue with `kfdqn train --out {run_dir} --resume`") from None
+    return _interruptible(lambda: train(config, rules, run_dir, resume=resume,
+                                        progress=not quiet, tensorboard=tensorboard),
+                          str(run_dir), run_dir)
 
 
 def _train_population(config, seeds: list[int], rules: Path | None, out: Path | None,
@@ -128,8 +123,9 @@ def _train_population(config, seeds: list[int], rules: Path | None, out: Path | 
     from kfdqn.training.population import default_population_dir, train_population
 
     out_dir = out if out is not None else default_population_dir(config, seeds)
-    summaries = _population(lambda: train_population(config, seeds, rules, out_dir,
-                                                     progress=not quiet), out_dir)
+    summaries = _interruptible(lambda: train_population(config, seeds, rules, out_dir,
+                                                        progress=not quiet),
+                               f"every seed in {out_dir}", out_dir)
     _report_population(summaries, out_dir)
 
 
@@ -145,19 +141,22 @@ def _resume_population(out_dir: Path, episodes: int | None, quiet: bool,
                        allow_import)
     if episodes is not None:
         base.episodes = episodes
-    summaries = _population(lambda: train_population(base, seeds, None, out_dir, resume=True,
-                                                     progress=not quiet), out_dir)
+    summaries = _interruptible(lambda: train_population(base, seeds, None, out_dir,
+                                                        resume=True, progress=not quiet),
+                               f"every seed in {out_dir}", out_dir)
     _report_population(summaries, out_dir)
 
 
-def _population(train_fn, out_dir: Path) -> list[dict]:
+def _interruptible(train_fn, kept: str, out_dir: Path):
+    """`train_fn()`, with Ctrl-C turned into how to carry on: `kept` (the run
+    directory, or every seed of a population) keeps its last checkpoint, and --resume
+    on `out_dir` continues from it."""
     from kfdqn.errors import Interrupted
 
     try:
         return train_fn()
     except KeyboardInterrupt:
-        raise Interrupted(f"interrupted; every seed in {out_dir} keeps what its last "
-                          "checkpoint saved",
+        raise Interrupted(f"interrupted; {kept} keeps what its last checkpoint saved",
                           hint=f"continue with `kfdqn train --out {out_dir} --resume`") from None
 
 

@@ -213,12 +213,12 @@ class StackedDQN(PopulationLearner):
         """One gradient step for every row where `ready_N`, on a batch of its own buffer
         drawn with its own RNG (rows not ready draw nothing and do not move)."""
         batch_size = self.config.batch_size
+        rows = np.flatnonzero(ready_N).tolist()
         index_NB = np.zeros((self.n_rows, batch_size), dtype=np.int64)
-        for row in np.flatnonzero(ready_N):
+        for row in rows:
             index_NB[row] = self.agents[row].rng.integers(0, self.replay.size_N[row],
                                                           size=batch_size)
         batch = self.replay.sample(index_NB)
-        rows = np.flatnonzero(ready_N).tolist()
         ready_t = None if len(rows) == self.n_rows else torch.from_numpy(ready_N)
         losses = self.losses(self.params.views(), batch)
         total_N = sum(losses.values())
@@ -228,16 +228,16 @@ class StackedDQN(PopulationLearner):
         if self.config.max_grad_norm > 0:
             _clip_rows(grad_NP[:, :self.q_width], self.config.max_grad_norm)
         self.adam.step(self.params.table_NP, grad_NP, rows)
-        self.after_step(ready_t)
+        self.after_step()
         self.updates_N += ready_N
         sync_N = ready_N & (self.updates_N % self.config.target_update_interval == 0)
         if sync_N.any():
-            rows = torch.from_numpy(np.flatnonzero(sync_N))
+            synced = torch.from_numpy(np.flatnonzero(sync_N))
             with torch.no_grad():
-                self.target.table_NP[rows] = self.params.table_NP[rows, :self.q_width]
+                self.target.table_NP[synced] = self.params.table_NP[synced, :self.q_width]
         self.record_losses({name: loss.detach() for name, loss in losses.items()}, ready_N)
 
-    def after_step(self, ready_t: torch.Tensor | None) -> None:
+    def after_step(self) -> None:
         """Anything the algorithm does after the Adam step (KFDQN: the score bounds)."""
 
     def record_losses(self, losses: dict[str, torch.Tensor], ready_N: np.ndarray) -> None:
@@ -568,7 +568,7 @@ class StackedKFDQN(StackedDQN):
             loss_N = loss_N + 0.5 * self.anchor * offset_NAR.pow(2).sum(dim=(1, 2))
         return loss_N
 
-    def after_step(self, ready_t: torch.Tensor | None) -> None:
+    def after_step(self) -> None:
         if self.update_knowledge and self.theta_bounds is not None:
             with torch.no_grad():
                 self.params.table_NP[:, self.q_width:].clamp_(*self.theta_bounds)

@@ -29,8 +29,8 @@ class StackedReplay:
         self.float_columns = {"obs": obs_dim, "next_obs": obs_dim, "reward": 1, "discount": 1,
                               **(extra_float or {})}
         self.int_columns = {"action": 1, **(extra_int or {})}
-        self._float_at = _offsets(self.float_columns)
-        self._int_at = _offsets(self.int_columns)
+        self._float_slices = _slices(self.float_columns)
+        self._int_slices = _slices(self.int_columns)
         self.floats = np.zeros((n_rows, capacity, sum(self.float_columns.values())), np.float32)
         self.ints = np.zeros((n_rows, capacity, sum(self.int_columns.values())), np.int64)
         self.pos_N = np.zeros(n_rows, dtype=np.int64)
@@ -46,14 +46,6 @@ class StackedReplay:
         self.pos_N[rows] = (slots + 1) % self.capacity
         self.size_N[rows] = np.minimum(self.size_N[rows] + 1, self.capacity)
 
-    def float_slice(self, name: str) -> slice:
-        start, width = self._float_at[name]
-        return slice(start, start + width)
-
-    def int_slice(self, name: str) -> slice:
-        start, width = self._int_at[name]
-        return slice(start, start + width)
-
     # -- sampling -------------------------------------------------------------------
     def sample(self, index_NB: np.ndarray) -> dict[str, torch.Tensor]:
         """The transitions at `index_NB` (row k's batch indexes row k's buffer), as
@@ -65,9 +57,9 @@ class StackedReplay:
         ints = torch.from_numpy(self.ints.reshape(n * self.capacity, -1))
         floats_NBF = floats.index_select(0, flat_index).view(n, batch, -1)
         ints_NBI = ints.index_select(0, flat_index).view(n, batch, -1)
-        batch_columns = {name: floats_NBF[:, :, self.float_slice(name)]
+        batch_columns = {name: floats_NBF[:, :, self._float_slices[name]]
                          for name in self.float_columns}
-        batch_columns.update({name: ints_NBI[:, :, self.int_slice(name)]
+        batch_columns.update({name: ints_NBI[:, :, self._int_slices[name]]
                               for name in self.int_columns})
         for name in ("reward", "discount", "action"):
             batch_columns[name] = batch_columns[name].squeeze(2)
@@ -77,8 +69,8 @@ class StackedReplay:
         """Row `row`'s stored values of one column, [size, width] (a view)."""
         size = int(self.size_N[row])
         if name in self.float_columns:
-            return self.floats[row, :size, self.float_slice(name)]
-        return self.ints[row, :size, self.int_slice(name)]
+            return self.floats[row, :size, self._float_slices[name]]
+        return self.ints[row, :size, self._int_slices[name]]
 
     # -- one seed as a single run's buffer ------------------------------------------
     def seed_state(self, row: int) -> dict:
@@ -102,9 +94,9 @@ class StackedReplay:
         for name, tensor in arrays.items():
             values = tensor.numpy().reshape(size, -1)
             if name in self.float_columns:
-                self.floats[row, :size, self.float_slice(name)] = values
+                self.floats[row, :size, self._float_slices[name]] = values
             else:
-                self.ints[row, :size, self.int_slice(name)] = values
+                self.ints[row, :size, self._int_slices[name]] = values
 
     def keep_rows(self, rows: np.ndarray) -> None:
         self.floats = np.ascontiguousarray(self.floats[rows])
@@ -113,9 +105,10 @@ class StackedReplay:
         self.size_N = self.size_N[rows]
 
 
-def _offsets(columns: dict[str, int]) -> dict[str, tuple[int, int]]:
-    offsets, start = {}, 0
+def _slices(columns: dict[str, int]) -> dict[str, slice]:
+    """Each column's slice of the table's last axis, in table order."""
+    slices, start = {}, 0
     for name, width in columns.items():
-        offsets[name] = (start, width)
+        slices[name] = slice(start, start + width)
         start += width
-    return offsets
+    return slices

@@ -34,7 +34,7 @@ from kfdqn.atomic import atomic_write_text
 from kfdqn.config import TrainConfig
 from kfdqn.config.algorithms import needs_rules
 from kfdqn.envs.lookup import make_env
-from kfdqn.errors import KfdqnError, TrainingDiverged, UsageError
+from kfdqn.errors import TrainingDiverged, UsageError
 from kfdqn.population import PopulationLearner, build_population
 from kfdqn.rundir import (
     CHECKPOINT_DIR,
@@ -67,6 +67,7 @@ from kfdqn.training.run import (
     start_run_dir,
     truncate_metrics,
     write_learned_rules,
+    write_refused,
 )
 
 
@@ -139,11 +140,7 @@ def train_runs(plans: list[SeedPlan], progress: bool = True,
         try:
             return _train_locked(plans, progress, stack)
         except OSError as error:
-            what = f"{error.filename}: " if error.filename else ""
-            raise KfdqnError(f"training stopped: cannot write: {what}"
-                             f"{error.strerror or error}",
-                             hint="free some space or fix the permissions, then continue "
-                                  f"with `{resume_hint}`") from error
+            raise write_refused(error, resume_hint) from error
 
 
 def _train_locked(plans: list[SeedPlan], progress: bool, stack: ExitStack

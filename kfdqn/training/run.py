@@ -251,13 +251,19 @@ def train(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: b
         try:
             return _train_locked(config, rules_path, out_dir, resume, progress, tensorboard)
         except OSError as error:
-            # The run directory's disk or file system refused a write (full, read-only):
-            # a message, not a traceback; the checkpoints written so far are whole.
-            what = f"{error.filename}: " if error.filename else ""
-            raise KfdqnError(f"training stopped: cannot write in {out_dir}: {what}"
-                             f"{error.strerror or error}",
-                             hint="free some space or fix the permissions, then continue "
-                                  f"with `kfdqn train --out {out_dir} --resume`") from error
+            raise write_refused(error, f"kfdqn train --out {out_dir} --resume",
+                                f" in {out_dir}") from error
+
+
+def write_refused(error: OSError, resume_command: str, where: str = "") -> KfdqnError:
+    """The error for a write the disk or file system refused (full, read-only) during
+    training: a message, not a traceback; the checkpoints written so far are whole
+    (atomic writes), so the run carries on with `resume_command`."""
+    what = f"{error.filename}: " if error.filename else ""
+    return KfdqnError(f"training stopped: cannot write{where}: {what}"
+                      f"{error.strerror or error}",
+                      hint="free some space or fix the permissions, then continue "
+                           f"with `{resume_command}`")
 
 
 def _train_locked(config: TrainConfig, rules_path: Path | None, out_dir: Path, resume: bool,
