@@ -314,37 +314,57 @@ def figure_cells(source: dict, label: str, columns: list[tuple[str, str, str]]) 
     return cells
 
 
+TUNED_ALGOS = {"dqn": "DQN", "double-dqn": "Double DQN", "dueling-dqn": "Dueling DQN"}
+"""The algos benchmarks/tune_dqn.py tunes (`--algo`), each with its results in
+`<env>-tuned-<algo>/`."""
+
 TUNED_LABELS = {
-    "kfdqn": "KFDQN (default settings)",
+    # The classic bench's KFDQN ran the paper's algorithm (docs/algorithm.md, §2).
+    "kfdqn": "KFDQN, paper preset",
     "dqn": "DQN (paper's settings)",
     "dqn-tuned": "DQN, tuned",
+    "double-dqn": "Double DQN (paper's settings)",
+    "double-dqn-tuned": "Double DQN, tuned",
+    "dueling-dqn": "Dueling DQN (paper's settings)",
+    "dueling-dqn-tuned": "Dueling DQN, tuned",
     "knowledge": "rules alone",
 }
 
 
 def tuned_section(env_id: str, results: dict, tuning_path: str, figure_path: str | None,
-                  report_path: str, findings: str | None = None) -> list[str]:
-    """KFDQN beside a DQN tuned on held-out seeds (benchmarks/tune_dqn.py)."""
+                  report_path: str, findings: str | None = None, algo: str = "dqn",
+                  main_bench: dict | None = None) -> list[str]:
+    """KFDQN beside a DQN (or Double / Dueling DQN) tuned on held-out seeds
+    (benchmarks/tune_dqn.py). Rows the tuned report lacks (its runs did not read the
+    classic bench's) come from the main bench, when it ran as many episodes."""
     columns = ABLATION_FIGURES.get(env_id)
     if not columns:
         return []
     s = results["settings"]
-    lines = section_head(f"### {env_id}: KFDQN against a tuned DQN", findings)
+    name = TUNED_ALGOS[algo]
+    lines = section_head(f"### {env_id}: KFDQN against a tuned {name}", findings)
     lines += [
-        f"Command: `{s['command']}`. DQN's settings were chosen on seeds the table does "
+        f"Command: `{s['command']}`. {name}'s settings were chosen on seeds the table does "
         f"not use ([the tuning]({tuning_path})). Chosen: `{s['tuned_candidate']}`, that "
         "is " + (", ".join(f"`{item}`" for item in s["tuned_overrides"]) or "no change")
         + " over the paper's settings.",
         "",
         *table_head(columns),
     ]
-    labels = [label for label in TUNED_LABELS if label in results["algorithms"]]
-    for label in labels + sorted(set(results["algorithms"]) - set(labels)):
-        cells = figure_cells(results, label, columns)
-        lines.append(f"| {TUNED_LABELS.get(label, label)} | " + " | ".join(cells) + " |")
+    sources = {label: results for label in results["algorithms"]}
+    if main_bench is not None and main_bench["settings"]["episodes"] == s["episodes"]:
+        for label in ("kfdqn", "dqn", algo, "knowledge"):
+            if label in main_bench["algorithms"]:
+                sources.setdefault(label, main_bench)
+    labels = [label for label in TUNED_LABELS if label in sources]
+    for label in labels + sorted(set(sources) - set(labels)):
+        cells = figure_cells(sources[label], label, columns)
+        origin = "" if sources[label] is results else " (main bench)"
+        lines.append(f"| {TUNED_LABELS.get(label, label)}{origin} | " + " | ".join(cells)
+                     + " |")
     lines.append("")
     if figure_path:
-        lines += [f"![{env_id}: KFDQN against a tuned DQN]({figure_path})", ""]
+        lines += [f"![{env_id}: KFDQN against a tuned {name}]({figure_path})", ""]
     lines += [f"All tables and figures: [{report_path}]({report_path})", ""]
     return lines
 
@@ -431,15 +451,18 @@ def main(argv: list[str] | None = None) -> int:
                 env_id, json.loads(default.read_text()), results,
                 os.path.relpath(default.with_name("results.md"), args.out.parent),
                 read_findings(default.with_name("FINDINGS.md"), args.out.parent))
-        tuned = args.results / f"{env_id}-tuned-dqn"
-        if (tuned / "results.json").exists():
+        for algo in TUNED_ALGOS:
+            tuned = args.results / f"{env_id}-tuned-{algo}"
+            if not (tuned / "results.json").exists():
+                continue
             png = tuned / "moving_average.png"
             lines += tuned_section(
                 env_id, json.loads((tuned / "results.json").read_text()),
                 os.path.relpath(tuned / "tuning.md", args.out.parent),
                 os.path.relpath(png, args.out.parent) if png.exists() else None,
                 os.path.relpath(tuned / "results.md", args.out.parent),
-                read_findings(tuned / "FINDINGS.md", args.out.parent))
+                read_findings(tuned / "FINDINGS.md", args.out.parent),
+                algo=algo, main_bench=results)
     atomic_write_text(args.out, "\n".join(lines))
     print(args.out)
     return 0

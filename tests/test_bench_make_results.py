@@ -77,10 +77,49 @@ def test_tuned_dqn_section_puts_kfdqn_first_and_names_the_chosen_settings(tmp_pa
     section = text[text.index("### CartPole-v0: KFDQN against a tuned DQN"):]
     assert "Chosen: `decay10`, that is `exploration_initial_eps=1.0`" in section
     rows = [line for line in section.splitlines() if line.startswith("| ")][1:]
-    assert rows[0].startswith("| KFDQN (default settings) | 90% [90%–90%] (1/1) |")
+    assert rows[0].startswith("| KFDQN, paper preset | 90% [90%–90%] (1/1) |")
     assert rows[1].startswith("| DQN (paper's settings) | 50%")
     # the tuned DQN's own two seeds, not the paper-settings DQN's run
     assert rows[2].startswith("| DQN, tuned | 70% [65%–75%] (2/2) |")
+
+
+def test_tuned_double_dqn_section_takes_the_rows_it_lacks_from_the_main_bench(tmp_path):
+    main_bench = {
+        "settings": {"command": "kfdqn bench ...", "seeds": 2, "episodes": 500,
+                     "test_episodes": 100},
+        "versions": {"python": "3.11", "torch": "2.13"},
+        "machine": {"cpu_model": "test cpu", "processor": "x", "cpu_count": 2},
+        "algorithms": {"kfdqn": {"figures": {}}, "dqn": {"figures": {}},
+                       "double-dqn": {"figures": {}}, "knowledge": {"figures": {}}},
+        "runs": [run("kfdqn", 0, share_at_max_return=0.9),
+                 run("dqn", 0, share_at_max_return=0.5),
+                 run("double-dqn", 0, share_at_max_return=0.4),
+                 run("knowledge", 0, share_at_max_return=0.3)],
+    }
+    tuned = {
+        "settings": {"command": "benchmarks/tune_dqn.py --env CartPole-v0 --algo double-dqn",
+                     "seeds": 2, "episodes": 500, "test_episodes": 100, "overrides": [],
+                     "tuned_candidate": "target100",
+                     "tuned_overrides": ["target_update_interval=100"]},
+        "algorithms": {"double-dqn-tuned": {}},
+        "runs": [run("double-dqn-tuned", 0, share_at_max_return=0.7),
+                 run("double-dqn-tuned", 1, share_at_max_return=0.8)],
+    }
+    for folder, data in (("CartPole-v0", main_bench), ("CartPole-v0-tuned-double-dqn", tuned)):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "results.json").write_text(json.dumps(data))
+    out = tmp_path / "RESULTS.md"
+    assert load_script().main(["--results", str(tmp_path), "--out", str(out)]) == 0
+    text = out.read_text()
+    section = text[text.index("### CartPole-v0: KFDQN against a tuned Double DQN"):]
+    assert "Double DQN's settings were chosen on seeds the table does not use" in section
+    rows = [line for line in section.splitlines() if line.startswith("| ")][1:]
+    names = [row.split(" | ")[0] for row in rows]
+    assert names == ["| KFDQN, paper preset (main bench)", "| DQN (paper's settings) (main bench)",
+                     "| Double DQN (paper's settings) (main bench)", "| Double DQN, tuned",
+                     "| rules alone (main bench)"]
+    assert rows[3].startswith("| Double DQN, tuned | 75% [72.5%–77.5%] (2/2) |")
+    assert "a tuned DQN" not in text  # no DQN tuning was run here
 
 
 def test_findings_links_still_lead_to_their_files_from_results_md(tmp_path):
