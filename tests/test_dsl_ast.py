@@ -19,9 +19,11 @@ def _made() -> list[tuple[object, object]]:
     value = ast.Number(0.5, "0.5")
     cons = ast.Consequent.make(name, term, value, SPAN)
     rule = ast.Rule.make(cond, (cons,), name, None, SPAN)
+    both = ast.And.make((cond, cond), SPAN)
     return [
         (name, ast.Name("x", SPAN)),
         (cond, ast.Is(ast.Name("x"), ast.Name("large"), ("very",), True, SPAN)),
+        (both, ast.And((cond, cond), SPAN)),
         (cons, ast.Consequent(ast.Name("x"), ast.Name("large"), value, SPAN)),
         (rule, ast.Rule(cond, (cons,), ast.Name("x"), None, span=SPAN)),
     ]

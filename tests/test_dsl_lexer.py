@@ -75,6 +75,10 @@ CONTEXT = [
     # a keyword as the start of a longer word where only keywords may follow
     "knowledge k\nIF a IS b THENc IS d\n",
     "IF a IS b\r\nTHEN c IS d # done\n\n# end",
+    # line breaks are counted once per line: blank lines, comments and breaks between
+    # the words of one item, and after the last one
+    "\n\nknowledge k\n\n\n  # a\n\n\tIF a IS b # c\n\n\n  THEN\n\n c\nIS\r\n\r\nd\n\n",
+    "# only\n#comments\n\n",
     # errors: a character no terminal takes, one no terminal of the state takes
     "knowledge k\nIF a IS b THEN c IS d ; e\n",
     "knowledge k\nIF a IS é THEN c IS d\n",

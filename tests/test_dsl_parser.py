@@ -278,3 +278,31 @@ def test_importing_the_language_and_parsing_load_no_torch():
         capture_output=True, text=True, check=True,
     )  # fmt: skip
     assert out.stdout.strip() == "[]", out.stderr
+
+
+# What a syntax error in a rule says it expected. The grammar collects the operands of
+# AND / OR and the consequents by productions written for speed (grammar/kfr.lark);
+# these messages are what the parser said before, and a change to those productions
+# must not change them.
+RULE_ERRORS = [
+    ("IF x IS a AND y IS b ) THEN c IS d", (2, 22, "unexpected ')'; expected THEN")),
+    ("IF x IS a ) THEN c IS d", (2, 11, "unexpected ')'; expected THEN")),
+    ("IF (x IS a AND y IS b THEN c IS d", (2, 23, "unexpected 'THEN'; expected ')'")),
+    ("IF (x IS a OR y IS b THEN c IS d", (2, 22, "unexpected 'THEN'; expected ')'")),
+    ("IF x IS a THEN", (2, 15, "unexpected end of file; expected a consequent (ACTION IS TERM)")),
+    ("IF x IS a THEN c IS d AND", (2, 26, "unexpected end of file; expected a name")),
+    ("IF x IS a AND THEN c IS d", (2, 20, "unexpected 'c'; expected IS")),
+    ("IF x IS a THEN c IS d e IS f",
+     (2, 23, "unexpected 'e'; expected '@', AND, WITH or a new item")),
+    ("IF x IS a THEN c IS d WITH", (2, 27, "unexpected end of file; expected a number")),
+    ("rule r: IF x IS a AND y IS b OR z IS c ] THEN c IS d",
+     (2, 40, "unexpected ']'; expected ')', AND, OR or THEN")),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("rule", "said"), RULE_ERRORS, ids=[r for r, _ in RULE_ERRORS])
+def test_syntax_errors_in_rules_say_what_was_expected(rule: str, said: tuple):
+    tree, diagnostics = parse_syntax(f"knowledge k\n{rule}\n")
+    assert tree is None
+    first = diagnostics[0]
+    assert (first.span.line, first.span.column, first.message) == said

@@ -50,12 +50,12 @@ def _span_field() -> Span:
 
 
 # The parser makes some forty nodes per rule. A frozen dataclass's `__init__` handles
-# defaults and keywords, then sets each field through `object.__setattr__`; the `make`
-# class methods of the nodes made most often (one per condition, name and rule) set the
-# same fields the same way without the rest, in about two thirds of the time.
+# defaults and keywords, then sets each field through `object.__setattr__`, which looks
+# the field's slot up by name; the `make` class methods of the nodes made most often
+# (per condition, name, conjunction and rule) set each slot through its own descriptor
+# (`_slot_setters`, below the classes), without the rest, in about half the time.
 # tests/test_dsl_ast.py checks that each `make` sets every field of its class.
 _new = object.__new__
-_set = object.__setattr__
 
 
 # ---------------------------------------------------------------------------
@@ -72,8 +72,8 @@ class Name:
     @classmethod
     def make(cls, text: str, span: Span) -> Name:
         node = _new(cls)
-        _set(node, "text", text)
-        _set(node, "span", span)
+        _name_text(node, text)
+        _name_span(node, span)
         return node
 
 
@@ -280,11 +280,11 @@ class Is:
     def make(cls, input: Name, set: Name, hedges: tuple[Hedge, ...], negated: bool,
              span: Span) -> Is:  # fmt: skip
         node = _new(cls)
-        _set(node, "input", input)
-        _set(node, "set", set)
-        _set(node, "hedges", hedges)
-        _set(node, "negated", negated)
-        _set(node, "span", span)
+        _is_input(node, input)
+        _is_set(node, set)
+        _is_hedges(node, hedges)
+        _is_negated(node, negated)
+        _is_span(node, span)
         return node
 
 
@@ -302,6 +302,13 @@ class And:
 
     operands: tuple[Antecedent, ...]
     span: Span = _span_field()
+
+    @classmethod
+    def make(cls, operands: tuple[Antecedent, ...], span: Span) -> And:
+        node = _new(cls)
+        _and_operands(node, operands)
+        _and_span(node, span)
+        return node
 
 
 @dataclass(frozen=True, slots=True)
@@ -329,10 +336,10 @@ class Consequent:
     @classmethod
     def make(cls, action: Name, term: Name, value: Number | None, span: Span) -> Consequent:
         node = _new(cls)
-        _set(node, "action", action)
-        _set(node, "term", term)
-        _set(node, "value", value)
-        _set(node, "span", span)
+        _consequent_action(node, action)
+        _consequent_term(node, term)
+        _consequent_value(node, value)
+        _consequent_span(node, span)
         return node
 
 
@@ -353,13 +360,13 @@ class Rule:
              name: Name | None, weight: Number | None, span: Span) -> Rule:  # fmt: skip
         """A rule without comments (they are attached after the parse)."""
         node = _new(cls)
-        _set(node, "antecedent", antecedent)
-        _set(node, "consequents", consequents)
-        _set(node, "name", name)
-        _set(node, "weight", weight)
-        _set(node, "comments", ())
-        _set(node, "trailing_comment", None)
-        _set(node, "span", span)
+        _rule_antecedent(node, antecedent)
+        _rule_consequents(node, consequents)
+        _rule_name(node, name)
+        _rule_weight(node, weight)
+        _rule_comments(node, ())
+        _rule_trailing_comment(node, None)
+        _rule_span(node, span)
         return node
 
 
@@ -398,6 +405,22 @@ class KnowledgeFile:
     @property
     def rules(self) -> tuple[Rule, ...]:
         return tuple(i for i in self.items if isinstance(i, Rule))
+
+
+def _slot_setters(cls: type, *fields: str) -> tuple:
+    """The `__set__` of each field's slot descriptor (for the `make` methods)."""
+    return tuple(getattr(cls, f).__set__ for f in fields)
+
+
+_name_text, _name_span = _slot_setters(Name, "text", "span")
+_is_input, _is_set, _is_hedges, _is_negated, _is_span = _slot_setters(
+    Is, "input", "set", "hedges", "negated", "span")
+_and_operands, _and_span = _slot_setters(And, "operands", "span")
+_consequent_action, _consequent_term, _consequent_value, _consequent_span = _slot_setters(
+    Consequent, "action", "term", "value", "span")
+(_rule_antecedent, _rule_consequents, _rule_name, _rule_weight, _rule_comments,
+ _rule_trailing_comment, _rule_span) = _slot_setters(
+    Rule, "antecedent", "consequents", "name", "weight", "comments", "trailing_comment", "span")
 
 
 def rule_label(rule: Rule, index: int) -> str:

@@ -92,6 +92,7 @@ _make_name = Name.make
 _make_is = Is.make
 _make_consequent = Consequent.make
 _make_rule = Rule.make
+_make_and = And.make
 
 
 def tok_span(tok: Any) -> Span:
@@ -162,7 +163,18 @@ class Builder:
 
     # ---------------------------------------------------------------- file
     def start(self, c: list) -> KnowledgeFile:
-        return KnowledgeFile(tuple(c))
+        # [items]
+        return KnowledgeFile(tuple(c[0]) if c else ())
+
+    def first_item(self, c: list) -> list:
+        # item: the list of the file's items, begun
+        return c
+
+    def next_item(self, c: list) -> list:
+        # items item: one more item on the list
+        items: list = c[0]
+        items.append(c[1])
+        return items
 
     def header(self, c: list) -> Header:
         # KNOWLEDGE NAME [FOR ENV_ID]
@@ -279,22 +291,43 @@ class Builder:
 
     # ---------------------------------------------------------------- rules
     def rule(self, c: list) -> Rule:
-        # [RULE NAME COLON] IF antecedent THEN consequents [WITH NUMBER]
+        # [RULE NAME COLON] IF antecedent THEN consequent+ [WITH NUMBER]
         first = tok_span(c[0])  # where the rule starts: RULE, or IF
         name = None
         if c[0].type == "RULE":
             name = _name(c[1])
             c = c[3:]
-        consequents: tuple[Consequent, ...] = c[3]
-        weight = _number(c[5]) if len(c) > 4 else None
-        last = weight.span if weight is not None else consequents[-1].span
+        weight = None
+        if type(c[-1]) is not Consequent:  # WITH NUMBER
+            weight = _number(c[-1])
+            consequents = tuple(c[3:-2])
+            last = weight.span
+        else:
+            consequents = tuple(c[3:])
+            last = consequents[-1].span
         return _make_rule(c[1], consequents, name, weight, join(first, last))
 
+    def first_operands(self, c: list) -> list:
+        # operand AND operand (or OR): the operands of an AND (an OR), begun
+        del c[1]
+        return c
+
+    def next_operand(self, c: list) -> list:
+        # operands AND operand (or OR): one more operand on the list
+        operands: list = c[0]
+        operands.append(c[2])
+        return operands
+
     def or_expr(self, c: list) -> Or:
-        return _nested(Or(tuple(c), join(c[0].span, c[-1].span)), c)
+        # the operands of an OR, all read
+        operands = c[0]
+        return _nested(Or(tuple(operands), join(operands[0].span, operands[-1].span)), operands)
 
     def and_expr(self, c: list) -> And:
-        return _nested(And(tuple(c), join(c[0].span, c[-1].span)), c)
+        # the operands of an AND, all read
+        operands = c[0]
+        return _nested(_make_and(tuple(operands), join(operands[0].span, operands[-1].span)),
+                       operands)  # fmt: skip
 
     def negation(self, c: list) -> Not:
         # NOT not_expr
@@ -332,9 +365,6 @@ class Builder:
                                   a.start_pos, b.end_pos))  # fmt: skip
         return _make_is(_make_name(a.value, first), _make_name(b.value, last),
                         hedges, negated, whole)  # type: ignore[arg-type]  # fmt: skip
-
-    def consequents(self, c: list) -> tuple[Consequent, ...]:
-        return tuple(c)
 
     def consequent(self, c: list) -> Consequent:
         # NAME IS NAME [NUMBER]

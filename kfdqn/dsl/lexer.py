@@ -31,6 +31,8 @@ _Match = Callable[[str, int, int], "re.Match[str] | None"]
 
 _new_str = str.__new__
 
+_UNSEEN = object()  # a word a keyword table has not been asked about yet
+
 _MEMO_LIMIT = 4096
 """How many words each keyword table remembers (it also remembers the names it was
 asked about, so it is capped for a long-lived language server)."""
@@ -210,7 +212,7 @@ class _Scanner:
     `_skip_head`), `match` also steps over the ignored text before the token, and
     `skip` alone steps over ignored text that no token follows."""
 
-    __slots__ = ("match", "how", "skip")
+    __slots__ = ("match", "terminal", "skip")
 
     def __init__(self, terminals: list[TerminalDef], ignore: frozenset[str], flags: int) -> None:
         terminals = sorted(
@@ -243,16 +245,20 @@ class _Scanner:
         pattern = "|".join(f"(?P<{t.name}>{t.pattern.to_regexp()})" for t in kept)
         if head is not None:
             pattern = f"{head}(?:{pattern})"
-        self.match: _Match = re.compile(pattern, flags).match
-        # What else a match of each terminal needs: nothing (None, most tokens), or the
-        # lines it may span counted, being skipped, the keyword rule (see `_How`).
-        self.how: dict[str, _How | None] = {}
+        compiled = re.compile(pattern, flags)
+        self.match: _Match = compiled.match
+        # By the number of its group in the pattern (a match's `lastindex`), each
+        # terminal's name and what else a match of it needs: nothing (None, most
+        # tokens), or the lines it may span counted, being skipped, the keyword rule
+        # (see `_How`).
+        self.terminal: list[tuple[str, _How | None] | None] = [None] * (compiled.groups + 1)
         for t in kept:
             lines = _has_newline(t.pattern.to_regexp())
             ignored = t.name in ignore
             kw = keywords.get(t.name)
             plain = not (lines or ignored or kw)
-            self.how[t.name] = None if plain else _How(lines, ignored, kw)
+            how = None if plain else _How(lines, ignored, kw)
+            self.terminal[compiled.groupindex[t.name]] = (t.name, how)
 
 
 class _How:
@@ -315,65 +321,76 @@ class KfrLexer(Lexer):
         pos = counter.char_pos
         line = counter.line
         line_start = counter.line_start_pos
-        while pos < end:
-            scanner = scanners.get(stack[-1]) or self._scanner(stack[-1])
-            m = scanner.match(text, pos, end)
-            if m is None:
-                if scanner.skip is not None:  # ignored text, then no token (or the end)
-                    after = scanner.skip(text, pos, end).end()  # type: ignore[union-attr]
-                    breaks = text.count("\n", pos, after)
-                    if breaks:
-                        line += breaks
-                        line_start = text.rindex("\n", pos, after) + 1
-                    pos = after
-                    if pos >= end:
-                        break
-                # Nothing this state accepts: Lark's lexer says why, from here.
-                counter.char_pos, counter.line = pos, line
-                counter.line_start_pos, counter.column = line_start, pos - line_start + 1
-                yield from self._lark().lex(lexer_state, parser_state)
-                return
-            kind: str = m.lastgroup  # type: ignore[assignment]
-            if scanner.skip is None:
-                start = pos
-            else:
-                start = m.start(kind)
-                if start != pos:  # the line breaks of the ignored text stepped over
-                    breaks = text.count("\n", pos, start)
-                    if breaks:
-                        line += breaks
-                        line_start = text.rindex("\n", pos, start) + 1
-            pos = m.end()
-            column = start - line_start + 1
-            token_line = line
-            how = scanner.how[kind]
-            if how is not None:
-                if how.lines:
-                    breaks = text.count("\n", start, pos)
-                    if breaks:
-                        line += breaks
-                        line_start = text.rindex("\n", start, pos) + 1
-                if how.ignore:
-                    continue
-                value = m.group(kind)
-                keywords = how.keywords
-                if keywords is not None:
-                    memo = keywords.memo
-                    found = memo[value] if value in memo else keywords.type_of(value)
-                    if found is not None:
-                        kind = found
-            else:
-                value = m.group(kind)
-            tok = _new_str(Token, value)
-            tok.type = kind
-            tok.value = value
-            tok.start_pos = start
-            tok.line = token_line
-            tok.column = column
-            tok.end_line = line
-            tok.end_column = pos - line_start + 1
-            tok.end_pos = pos
+        # The first line break not yet counted: a token that starts before it (or on it)
+        # is on `line`, so lines are counted once per line, not once per token.
+        nl = text.find("\n", pos, end)
+        if nl < 0:
+            nl = end
+        tok = None
+        stuck = False  # nothing this state accepts matches at `pos`
+        # Lark's line counter and last token are written back when this loop stops (at
+        # the end, when the parser stops asking, or before Lark's lexer takes over): no
+        # one reads them in between.
+        try:
+            while pos < end:
+                scanner = scanners.get(stack[-1]) or self._scanner(stack[-1])
+                m = scanner.match(text, pos, end)
+                if m is None:
+                    if scanner.skip is not None:  # ignored text, then no token (or the end)
+                        pos = scanner.skip(text, pos, end).end()  # type: ignore[union-attr]
+                        if pos > nl:
+                            line += text.count("\n", nl, pos)
+                            line_start = text.rindex("\n", nl, pos) + 1
+                            nl = text.find("\n", pos, end)
+                            if nl < 0:
+                                nl = end
+                        if pos >= end:
+                            break
+                    stuck = True
+                    break
+                group: int = m.lastindex  # type: ignore[assignment]
+                kind, how = scanner.terminal[group]  # type: ignore[misc]
+                value: str = m.group(group)
+                pos = m.end()
+                start = pos - len(value)  # after the ignored text the match stepped over
+                if start > nl:  # which held line breaks
+                    line += text.count("\n", nl, start)
+                    line_start = text.rindex("\n", nl, start) + 1
+                    nl = text.find("\n", start, end)
+                    if nl < 0:
+                        nl = end
+                column = start - line_start + 1
+                token_line = line
+                if how is not None:
+                    if how.lines and pos > nl:
+                        line += text.count("\n", nl, pos)
+                        line_start = text.rindex("\n", nl, pos) + 1
+                        nl = text.find("\n", pos, end)
+                        if nl < 0:
+                            nl = end
+                    if how.ignore:
+                        continue
+                    keywords = how.keywords
+                    if keywords is not None:
+                        found = keywords.memo.get(value, _UNSEEN)
+                        if found is _UNSEEN:
+                            found = keywords.type_of(value)
+                        if found is not None:
+                            kind = found
+                tok = _new_str(Token, value)
+                tok.type = kind
+                tok.value = value
+                tok.start_pos = start
+                tok.line = token_line
+                tok.column = column
+                tok.end_line = line
+                tok.end_column = pos - line_start + 1
+                tok.end_pos = pos
+                yield tok
+        finally:
             counter.char_pos, counter.line = pos, line
             counter.line_start_pos, counter.column = line_start, pos - line_start + 1
-            lexer_state.last_token = tok
-            yield tok
+            if tok is not None:
+                lexer_state.last_token = tok
+        if stuck:  # Lark's lexer says why, from here
+            yield from self._lark().lex(lexer_state, parser_state)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedToken
 
@@ -70,7 +71,7 @@ def _terminal_name(t: str) -> str:
 
 def _expected_in(error: Exception, names: Sequence[str]) -> set[str]:
     """The terminals the parser could take, with a NAME that starts a condition or the
-    consequents called so (the parser state's productions tell)."""
+    consequents (right after THEN) called so (the parser state's productions tell)."""
     out = set(names)
     state = getattr(error, "state", None)
     if state is None or "NAME" not in out:
@@ -79,10 +80,16 @@ def _expected_in(error: Exception, names: Sequence[str]) -> set[str]:
     if "not_expr" in goes_on:  # a condition (`NAME IS ...`, NOT, a parenthesis) may start
         out.discard("NAME")
         out.add("CONDITION")
-    elif "consequents" in goes_on:
+    elif "consequent" in goes_on and _after(state, "THEN"):
         out.discard("NAME")
         out.add("CONSEQUENTS")
     return out
+
+
+def _after(state: Any, terminal: str) -> bool:
+    """Whether the last thing the parser took is a `terminal` token."""
+    values = state.value_stack
+    return bool(values) and getattr(values[-1], "type", None) == terminal
 
 
 def _expected(names: set[str]) -> str:
