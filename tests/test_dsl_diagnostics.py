@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import itertools
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -11,6 +16,8 @@ from kfdqn.dsl.binding import EnvSpaces, check_spaces
 from kfdqn.dsl.catalogue import CODES
 from kfdqn.dsl.diagnostics import Diagnostic, render_json, render_text
 from kfdqn.errors import DiagnosticsError
+
+ROOT = Path(__file__).resolve().parents[1]
 
 BASE = """\
 knowledge t for CartPole-v1
@@ -404,3 +411,64 @@ def test_at_most_ten_syntax_errors():
     text = "action a 0\n" * 50
     tree, found = parse(text)
     assert tree is None and len(found) == 10
+
+
+def grid_rules(keep=lambda combo: True) -> str:
+    """Three inputs of five gaussians each and a rule for each combination of sets that
+    `keep` keeps: more (sample x condition) evaluations than the plain-Python dead-region
+    check takes (coverage.PYTHON_BUDGET)."""
+    sets = " ".join(f"s{k} = gaussian({-1 + k * 0.5:g}, 0.25)" for k in range(5))
+    lines = [f"input x{i} = obs[{i}] in [-1, 1] {{ {sets} }}" for i in range(3)]
+    lines += ["action a = 0", "action b = 1", "output { small = 0 large = 1 default small }"]
+    for combo in itertools.product(range(5), repeat=3):
+        if keep(combo):
+            condition = " AND ".join(f"x{i} IS s{k}" for i, k in enumerate(combo))
+            lines.append(f"IF {condition} THEN {'ab'[sum(combo) % 2]} IS large")
+    return "\n".join(lines) + "\n"
+
+
+def _kfr207(text: str) -> list[Diagnostic]:
+    return [d for d in diags(text) if d.code == "KFR207"]
+
+
+def test_dead_region_check_of_a_covered_large_file_needs_no_numpy_figures(monkeypatch):
+    from kfdqn.dsl import coverage
+
+    text = grid_rules()
+    tree, _ = parse(text)
+    assert coverage.SAMPLES * 3 * len(tree.rules) > coverage.PYTHON_BUDGET
+    with monkeypatch.context() as patched:
+        # every sample has a rule that fires well, found without numpy's figures ...
+        patched.setattr(coverage, "_best_numpy", lambda *args: pytest.fail("numpy used"))
+        assert _kfr207(text) == []
+    with monkeypatch.context() as patched:
+        # ... which agree that no region is dead
+        patched.setattr(coverage, "_all_covered", lambda *args: False)
+        assert _kfr207(text) == []
+
+
+def test_dead_region_check_of_a_gappy_large_file_reports_numpy_figures(monkeypatch):
+    from kfdqn.dsl import coverage
+
+    # no rule where x0 and x1 are both high: that corner of the box is dead
+    text = grid_rules(keep=lambda combo: combo[0] + combo[1] < 6)
+    found = _kfr207(text)
+    assert [d.code for d in found] == ["KFR207"]
+    with monkeypatch.context() as patched:
+        patched.setattr(coverage, "_all_covered", lambda *args: False)
+        assert _kfr207(text) == found
+
+
+def test_lint_of_a_covered_large_file_imports_no_numpy(tmp_path):
+    path = tmp_path / "grid.kfr"
+    path.write_text(grid_rules(), encoding="utf-8")
+    probe = (
+        "import sys\n"
+        "from kfdqn.cli.app import main\n"
+        f"assert main(['lint', {str(path)!r}]) == 0\n"
+        "print('numpy' in sys.modules)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True,
+                          text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False"

@@ -659,20 +659,31 @@ def check_advice(ctx: Context) -> None:
     }
     favoured: set[str] = set()
     seen: dict[object, tuple[int, tuple[float, ...]]] = {}
-    ctx.keys = [condition_key(rule.antecedent) for rule in rules]
-    for k, rule in enumerate(rules):
-        given = {
-            c.action.text: (
-                c.value.value if c.value is not None else terms[c.action.text][c.term.text]
-            )
-            for c in rule.consequents
-        }
-        column = tuple(given.get(a.name.text, defaults[a.name.text]) for a in order)
-        if column and max(column) > min(column):
-            top = max(column)
-            best = (a.name.text for a, v in zip(order, column, strict=True) if v == top)
-            favoured.update(best)
-        key = ctx.keys[k]
+    # The advice of each distinct list of consequents, worked out once (most rules of a
+    # large file share theirs with many others).
+    columns: dict[object, tuple[float, ...]] = {}
+    ctx.keys = keys = [condition_key(rule.antecedent) for rule in rules]
+    for k, (rule, key) in enumerate(zip(rules, keys, strict=True)):
+        consequents = rule.consequents
+        if len(consequents) == 1 and consequents[0].value is None:
+            said: object = (consequents[0].action.text, consequents[0].term.text)
+        else:
+            said = tuple((c.action.text, c.term.text, None if c.value is None else c.value.value)
+                         for c in consequents)  # fmt: skip
+        column = columns.get(said)
+        if column is None:
+            given = {
+                c.action.text: (
+                    c.value.value if c.value is not None else terms[c.action.text][c.term.text]
+                )
+                for c in consequents
+            }
+            column = tuple(given.get(a.name.text, defaults[a.name.text]) for a in order)
+            columns[said] = column
+            if column and max(column) > min(column):
+                top = max(column)
+                best = (a.name.text for a, v in zip(order, column, strict=True) if v == top)
+                favoured.update(best)
         if key in seen:
             j, other = seen[key]
             first = rules[j]

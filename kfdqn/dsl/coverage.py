@@ -2,7 +2,10 @@
 covers it, and is there a region of the input box where no rule fires strongly?
 
 Both are warnings, both are deterministic (a fixed grid per input, and a fixed-seed
-sample of the box), and both use numpy only (no torch).
+sample of the box), and neither uses torch. KFR207 is worked out in plain Python for a
+small file; for a large one, first a witness is looked for at each sample point (a
+rule that clearly fires there, `_all_covered`), and only when some point has none
+does numpy compute the exact figures (`_best_numpy`) the message is made of.
 
 - KFR206: on a grid of `GRID` points across an input's universe, the largest membership
   of its sets drops below `COVER_THRESHOLD`.
@@ -14,6 +17,7 @@ sample of the box), and both use numpy only (no torch).
 
 from __future__ import annotations
 
+import itertools
 import math
 import random
 from typing import Any
@@ -64,13 +68,19 @@ def membership_scalar(mf: MembershipFn, x: float) -> float:
     """μ(x) for one float; the same shapes as `membership`, without numpy."""
     p = bind_params(mf)
     assert p is not None, "membership_scalar() needs a checked set"
-    if mf.kind == "gaussian":
+    return _scalar(mf.kind, p, x)
+
+
+def _scalar(kind: str, p: dict[str, float], x: float) -> float:
+    """μ(x) of a set of `kind` with the bound parameters `p` (`membership_scalar`, for a
+    caller that evaluates one set at many points and binds its parameters once)."""
+    if kind == "gaussian":
         z = (x - p["center"]) / p["sigma"]
         return math.exp(-0.5 * z * z)
-    if mf.kind == "sigmoid":
+    if kind == "sigmoid":
         z = min(60.0, max(-60.0, -p["slope"] * (x - p["center"])))
         return 1.0 / (1.0 + math.exp(z))
-    if mf.kind == "triangle":
+    if kind == "triangle":
         a, b, c, d = p["a"], p["b"], p["b"], p["c"]
     else:
         a, b, c, d = p["a"], p["b"], p["c"], p["d"]
@@ -79,10 +89,20 @@ def membership_scalar(mf: MembershipFn, x: float) -> float:
     return min(up, down)
 
 
+def _bound(mf: MembershipFn) -> dict[str, float]:
+    p = bind_params(mf)
+    assert p is not None, "the coverage checks need checked sets"
+    return p
+
+
 def _hedged_scalar(mu: float, atom: Is) -> float:
-    for hedge in reversed(atom.hedges):
+    return _hedge(mu, atom.hedges, atom.negated)
+
+
+def _hedge(mu: float, hedges: tuple[str, ...], negated: bool) -> float:
+    for hedge in reversed(hedges):
         mu = mu * mu if hedge == "very" else math.sqrt(mu)
-    return 1.0 - mu if atom.negated else mu
+    return 1.0 - mu if negated else mu
 
 
 def _hedged(np: Any, mu: Any, atom: Is) -> Any:
@@ -112,7 +132,8 @@ def check_coverage(
             continue
         lo, hi = inp.lo.value, inp.hi.value
         xs = [lo + (hi - lo) * i / (GRID - 1) for i in range(GRID)]
-        top = [max(membership_scalar(s.mf, x) for s in inp.sets) for x in xs]
+        shapes = [(s.mf.kind, _bound(s.mf)) for s in inp.sets]
+        top = [max(_scalar(kind, p, x) for kind, p in shapes) for x in xs]
         lowest = min(top)
         if lowest < COVER_THRESHOLD:
             low = [x for x, t in zip(xs, top, strict=True) if t < COVER_THRESHOLD]
@@ -159,17 +180,32 @@ def _dead_regions(
         if (key, weight) not in conditions:
             conditions[(key, weight)] = (rule.antecedent, weight)
     named: set[str] = set()
+    plain_atoms: set[tuple] = set()  # the keys of the conditions of the plain conjunctions
+    plain: list[tuple[frozenset, float]] = []  # those on distinct conditions, and weights
     work = 0
-    for antecedent, _ in conditions.values():
-        atoms = _atom_list(antecedent)
-        named.update(a.input.text for a in atoms)
-        work += SAMPLES * len(atoms)
+    for (key, weight), (antecedent, _) in conditions.items():
+        if type(antecedent) is Is:
+            atoms, n = frozenset((key,)), 1
+        elif type(antecedent) is And and all(a[0] == "is" for a in key[1]):  # type: ignore[index]
+            atoms, n = key[1], len(antecedent.operands)  # type: ignore[index]
+        else:
+            found = _atom_list(antecedent)
+            named.update(a.input.text for a in found)
+            work += SAMPLES * len(found)
+            continue
+        work += SAMPLES * n
+        plain_atoms.update(atoms)
+        if len(atoms) == n:
+            plain.append((atoms, weight))
+    named.update(a[1] for a in plain_atoms)
     used = [i for i in tree.inputs if i.name.text in named]
     if not used:
         return []
     points = sample_points(used)
     if work <= PYTHON_BUDGET:
         best = _best_python(tree, used, points, list(conditions.values()), or_max)
+    elif _all_covered(used, points, plain, plain_atoms):
+        return []  # no sample is weak: numpy's exact figures would give no message
     else:
         best = _best_numpy(tree, used, points, list(conditions.values()), or_max)
     weak = [b < FIRE_THRESHOLD for b in best]
@@ -190,6 +226,89 @@ def _dead_regions(
     ]
 
 
+CLEAR_MARGIN = 1e-9
+"""How far (relatively) above FIRE_THRESHOLD a firing computed in plain Python must be
+for `_all_covered` to count its sample as covered: far more than the last-bit
+differences between Python's and numpy's exp and log, so that numpy's exact figures
+(`_best_numpy`) would find that sample covered too."""
+
+STRONGEST = 3
+"""How many of each input's strongest conditions `_all_covered` combines."""
+
+TRIES = STRONGEST**4
+"""Combinations of strong conditions `_all_covered` looks up per sample and inputs."""
+
+
+def _all_covered(
+    used: list[Input],
+    points: list[list[float]],
+    plain: list[tuple[frozenset, float]],
+    atoms: set[tuple],
+) -> bool:
+    """Whether at every sample point some plain conjunction fires clearly above
+    FIRE_THRESHOLD: then no region is dead, whatever the exact figures, and numpy is
+    not needed. `plain`: the plain conjunctions on distinct conditions (each as the set
+    of its conditions' keys, `semantics.condition_key`) with their weights; `atoms`: the
+    conditions of all plain conjunctions. A witness is looked for per sample among the
+    combinations of each input's STRONGEST strongest conditions (strongest first) that are
+    the conditions of some rule; False as soon as a sample has none (then `_best_numpy`
+    computes the exact figures)."""
+    # the conjunctions on distinct inputs, by the inputs they read
+    tables: dict[frozenset[str], dict[frozenset, float]] = {}
+    for conjunction, weight in plain:
+        if weight <= 0.0:  # never fires
+            continue
+        inputs = frozenset([a[1] for a in conjunction])
+        if len(inputs) != len(conjunction):
+            continue
+        table = tables.get(inputs)
+        if table is None:
+            table = tables[inputs] = {}
+        if table.get(conjunction, 0.0) < weight:
+            table[conjunction] = weight
+    if not tables:
+        return False
+    # log μ of each condition at each sample (the hedged membership, as `_best_numpy`)
+    column = {inp.name.text: k for k, inp in enumerate(used)}
+    shapes = {(inp.name.text, s.name.text): (s.mf.kind, _bound(s.mf)) for inp in used
+              for s in inp.sets}  # fmt: skip
+    logs: dict[tuple, list[float]] = {}
+    for a in atoms:
+        _, name, set_name, hedges, negated = a
+        kind, bound = shapes[(name, set_name)]
+        k = column[name]
+        logs[a] = [math.log(max(_hedge(_scalar(kind, bound, p[k]), hedges, negated), 1e-300))
+                   for p in points]  # fmt: skip
+    clear = math.log(FIRE_THRESHOLD * (1.0 + CLEAR_MARGIN))
+    # per group of conjunctions, the conditions they use on each input, in a fixed order
+    # (so that the witnesses tried do not vary from run to run)
+    groups = []
+    for table in tables.values():
+        on: dict[str, set[tuple]] = {}
+        for conjunction in table:
+            for a in conjunction:
+                on.setdefault(a[1], set()).add(a)
+        groups.append((table, [sorted(on[name]) for name in sorted(on)]))
+    for s in range(SAMPLES):
+        covered = False
+        for table, candidates in groups:
+            strongest = [sorted(on, key=lambda a: logs[a][s], reverse=True)[:STRONGEST]
+                         for on in candidates]  # fmt: skip
+            for combination in itertools.islice(itertools.product(*strongest), TRIES):
+                weight = table.get(frozenset(combination))
+                if weight is None:
+                    continue
+                total = sum(logs[a][s] for a in combination) + math.log(weight)
+                if total / len(combination) >= clear:
+                    covered = True
+                    break
+            if covered:
+                break
+        if not covered:
+            return False
+    return True
+
+
 def _best_python(
     tree: KnowledgeFile,
     used: list[Input],
@@ -201,7 +320,8 @@ def _best_python(
     mu: dict[tuple[str, str], list[float]] = {}
     for k, inp in enumerate(used):
         for s in inp.sets:
-            mu[(inp.name.text, s.name.text)] = [membership_scalar(s.mf, p[k]) for p in points]
+            kind, bound = s.mf.kind, _bound(s.mf)
+            mu[(inp.name.text, s.name.text)] = [_scalar(kind, bound, p[k]) for p in points]
     best = [0.0] * SAMPLES
     for antecedent, weight in conditions:
         firing = _evaluate_python(antecedent, mu, or_max)

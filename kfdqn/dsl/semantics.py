@@ -86,11 +86,14 @@ def bind_params(mf: MembershipFn) -> dict[str, float] | None:
 
 def condition_key(a: Antecedent) -> object:
     """Equal for conditions that mean the same up to the order of AND / OR operands."""
-    if type(a) is And and all(type(o) is Is for o in a.operands):  # the common case, inlined
-        return (
-            "and",
-            frozenset(("is", o.input.text, o.set.text, o.hedges, o.negated) for o in a.operands),
-        )
+    if type(a) is And:  # the common case, a conjunction of `x IS s`, inlined
+        atoms = []
+        for o in a.operands:
+            if type(o) is not Is:
+                break
+            atoms.append(("is", o.input.text, o.set.text, o.hedges, o.negated))
+        else:
+            return ("and", frozenset(atoms))
     if isinstance(a, Is):
         return ("is", a.input.text, a.set.text, a.hedges, a.negated)
     if isinstance(a, Not):
