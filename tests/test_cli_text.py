@@ -12,11 +12,12 @@ from pathlib import Path
 import pytest
 import typer
 
-from kfdqn.cli.app import app, main
+from kfdqn.cli import app as cli
+from kfdqn.cli.app import COMMAND_MODULES, COMMANDS, app, build_app, main
 
 ROOT = Path(__file__).resolve().parents[1]
 CARTPOLE = ROOT / "rules" / "cartpole.kfr"
-COMMANDS = sorted(typer.main.get_command(app).commands)
+COMMANDS_OF_APP = sorted(typer.main.get_command(app).commands)
 
 
 def _help(command: str, capsys, monkeypatch) -> str:
@@ -25,12 +26,30 @@ def _help(command: str, capsys, monkeypatch) -> str:
     return capsys.readouterr().out
 
 
+def test_each_command_is_known_by_the_module_that_registers_it():
+    # `kfdqn COMMAND` builds its app from the module COMMANDS names alone
+    for module in COMMAND_MODULES:
+        registered = set(typer.main.get_command(build_app((module,))).commands)
+        assert registered == {name for name, of in COMMANDS.items() if of == module}, module
+    assert set(COMMANDS) == set(COMMANDS_OF_APP)
+
+
+def test_a_command_alone_says_what_the_whole_app_says(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "200")
+    for args in (["lint", "--help"], ["lint"], ["lint", "--no-such-flag", "x.kfr"],
+                 ["fmt", "--check", str(CARTPOLE)]):
+        alone = (main(args), *capsys.readouterr())
+        with monkeypatch.context() as whole:
+            whole.setattr(cli, "_app_for", lambda _: cli.full_app())
+            assert (main(args), *capsys.readouterr()) == alone, args
+
+
 def test_default_run_directories_survive_the_help_markup(capsys, monkeypatch):
     assert "runs/ALGO-ENV-sSEED-N" in _help("train", capsys, monkeypatch)
     assert "runs/bench-ENV" in _help("bench", capsys, monkeypatch)
 
 
-@pytest.mark.parametrize("command", COMMANDS)
+@pytest.mark.parametrize("command", COMMANDS_OF_APP)
 def test_flags_show_no_value_type(command, capsys, monkeypatch):
     text = _help(command, capsys, monkeypatch)
     assert "<bool>" not in text

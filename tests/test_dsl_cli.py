@@ -187,7 +187,8 @@ def test_lint_imports_no_torch(tmp_path):
         "from kfdqn.cli.app import main\n"
         f"code = main(['lint', {str(CARTPOLE)!r}])\n"
         "assert code == 0, code\n"
-        "names = ('torch', 'gymnasium', 'pybullet', 'matplotlib')\n"
+        # nor the modules of other commands (the bench's plan, the training config)
+        "names = ('torch', 'gymnasium', 'pybullet', 'matplotlib', 'kfdqn.bench', 'kfdqn.config')\n"
         "heavy = [m for m in names if m in sys.modules]\n"
         "print(heavy)\n"
     )

@@ -2,11 +2,13 @@
 
 Each command lives in its own module under `kfdqn.cli` and exposes `register(app)`.
 Command modules import heavy libraries (torch, gymnasium, pybullet) inside the command
-function, so that `kfdqn lint` starts fast.
+function, and `main` loads only the module of the command it runs, so that `kfdqn
+lint` starts fast.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
 import os
 import sys
@@ -23,15 +25,6 @@ except ImportError:  # older typer
 
 from kfdqn.errors import DiagnosticsError, KfdqnError
 
-app = typer.Typer(
-    name="kfdqn",
-    help="Knowledge guided fuzzy deep Q-learning: lint, plot, train and export .kfr rules.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    # Markdown mode reflows the commands' wrapped docstrings into paragraphs.
-    rich_markup_mode="markdown",
-)
 
 def _print_version(value: bool) -> None:
     if value:
@@ -41,7 +34,6 @@ def _print_version(value: bool) -> None:
         raise typer.Exit(0)
 
 
-@app.callback()
 def _options(
     version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
                                  help="Print the version and exit."),
@@ -49,14 +41,63 @@ def _options(
     """Knowledge guided fuzzy deep Q-learning: lint, plot, train and export .kfr rules."""
 
 
-# Every command module; each defines register(app).
+# Every command module, in the order `kfdqn --help` lists them; each defines
+# register(app).
 COMMAND_MODULES: tuple[str, ...] = ("lint_cmd", "fmt_cmd", "envs_cmd", "bench_cmd", "train_cmd",
                                     "eval_cmd", "play_cmd", "explain_cmd", "plot_cmd", "export_cmd",
                                     "diff_cmd", "rules_cmd", "interop_cmd",
                                     "lsp_cmd", "distill_cmd")
 
-for _module in COMMAND_MODULES:
-    importlib.import_module(f"kfdqn.cli.{_module}").register(app)
+# The module of each command (tests/test_cli_text.py checks it against what the modules
+# register).
+COMMANDS: dict[str, str] = {
+    "lint": "lint_cmd", "fmt": "fmt_cmd", "envs": "envs_cmd", "bench": "bench_cmd",
+    "train": "train_cmd", "eval": "eval_cmd", "play": "play_cmd", "explain": "explain_cmd",
+    "plot": "plot_cmd", "export": "export_cmd", "diff": "diff_cmd", "rules": "rules_cmd",
+    "import": "interop_cmd", "convert": "interop_cmd", "lsp": "lsp_cmd",
+    "distill": "distill_cmd",
+}  # fmt: skip
+
+
+def build_app(modules: tuple[str, ...] = COMMAND_MODULES) -> typer.Typer:
+    """The `kfdqn` Typer app with the commands of `modules`."""
+    app = typer.Typer(
+        name="kfdqn",
+        help="Knowledge guided fuzzy deep Q-learning: lint, plot, train and export .kfr rules.",
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+        # Markdown mode reflows the commands' wrapped docstrings into paragraphs.
+        rich_markup_mode="markdown",
+    )
+    app.callback()(_options)
+    for module in modules:
+        importlib.import_module(f"kfdqn.cli.{module}").register(app)
+    return app
+
+
+@functools.cache
+def full_app() -> typer.Typer:
+    """The app with every command."""
+    return build_app()
+
+
+def _app_for(args: list[str]) -> typer.Typer:
+    """The app that runs `args`: for `kfdqn COMMAND ...` one with that command alone,
+    so that a command imports no other command's modules (start-up time: `kfdqn lint`
+    loads neither the bench's plan nor the training config); else (`kfdqn`, `kfdqn
+    --help`, an unknown command) the app with all of them."""
+    if args and args[0] in COMMANDS:
+        return build_app((COMMANDS[args[0]],))
+    return full_app()
+
+
+def __getattr__(name: str) -> typer.Typer:
+    # `kfdqn.cli.app.app` is the app with every command, made on first use (PEP 562),
+    # not on import: see `_app_for`.
+    if name == "app":
+        return full_app()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _print_error(error: KfdqnError) -> None:
@@ -94,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script. Known errors become a message and an exit
     code; unknown ones keep their traceback (they are bugs). KFDQN_DEBUG=1 shows the
     traceback of known errors too."""
-    command = typer.main.get_command(app)
+    command = typer.main.get_command(_app_for(sys.argv[1:] if argv is None else argv))
     _plain_flags(command)
     try:
         # With standalone_mode=False, `raise typer.Exit(code)` comes back as the return
