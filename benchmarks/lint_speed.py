@@ -1,6 +1,7 @@
 """How fast is `kfdqn lint`? Wall-clock of the real command, in fresh processes.
 
     .venv/bin/python benchmarks/lint_speed.py [--repeats 7] [--out FILE]
+    .venv/bin/python benchmarks/lint_speed.py --interleave BEFORE_CHECKOUT [--runs 11] --out FILE
 
 Cases:
 - `rules/cartpole.kfr` (16 rules), target: well under 1 s;
@@ -15,6 +16,12 @@ the Python / Lark versions, the machine's CPU count, and whether torch was impor
 lint (it must not be). It also records the lint process's CPU time (user + system) and
 the machine's load average: on a shared, busy machine the wall-clock time is mostly
 waiting for a CPU, so read the CPU figures and the load alongside it.
+
+`--interleave BEFORE_CHECKOUT` compares two checkouts under the same load instead:
+`--runs` rounds, each one run of the older checkout (given through PYTHONPATH) and one
+of this one, in an order that alternates from round to round, on the seed-0 file and
+on `rules/cartpole.kfr`; the file gets every run's CPU and wall time, the medians and
+interquartile ranges, and the load average after each round.
 """
 
 from __future__ import annotations
@@ -97,6 +104,69 @@ def time_lint(path: Path, repeats: int, cwd: Path) -> dict:
     }
 
 
+def run_once(path: Path, cwd: Path, pythonpath: Path) -> dict:
+    """One lint of `path` with the kfdqn of `pythonpath`: its CPU and wall time."""
+    env = {**os.environ, "PYTHONPATH": str(pythonpath)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    done = subprocess.run(lint_command() + [str(path)], cwd=cwd, env=env, capture_output=True,
+                          text=True)  # fmt: skip
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if done.returncode != 0:
+        raise SystemExit(f"lint ({pythonpath}) exited {done.returncode}: {done.stderr[-2000:]}")
+    cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    return {"cpu_s": round(cpu, 4), "wall_s": round(wall, 4)}
+
+
+def spread(runs: list[dict]) -> dict:
+    cpu = [r["cpu_s"] for r in runs]
+    q1, _, q3 = statistics.quantiles(cpu, n=4)
+    return {
+        "n": len(runs),
+        "cpu_median_s": round(statistics.median(cpu), 4),
+        "cpu_iqr_s": [round(q1, 4), round(q3, 4)],
+        "cpu_min_s": round(min(cpu), 4),
+        "wall_median_s": round(statistics.median(r["wall_s"] for r in runs), 4),
+        "runs": runs,
+    }
+
+
+def commit_of(checkout: Path) -> str:
+    done = subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"],
+                          capture_output=True, text=True)  # fmt: skip
+    return done.stdout.strip() or "unknown"
+
+
+def interleave(before: Path, runs: int, n_rules: int, cwd: Path) -> dict:
+    """`runs` alternating rounds of the checkout `before` and this one (see the module
+    doc)."""
+    big = cwd / "big_0.kfr"
+    big.write_text(big_rule_file(n_rules, 0), encoding="utf-8")
+    cases = {f"generated_{n_rules}_rules_seed_0": big, "cartpole": ROOT / "rules" / "cartpole.kfr"}
+    checkouts = {"before": before, "after": ROOT}
+    for checkout in checkouts.values():  # fills each grammar's cache, untimed
+        run_once(cases["cartpole"], cwd, checkout)
+    timed: dict[str, dict[str, list[dict]]] = {c: {k: [] for k in checkouts} for c in cases}
+    loads = [round(os.getloadavg()[0], 2)]
+    for i in range(runs):
+        order = list(checkouts.items()) if i % 2 == 0 else list(checkouts.items())[::-1]
+        for case, path in cases.items():
+            for which, checkout in order:
+                timed[case][which].append(run_once(path, cwd, checkout))
+        loads.append(round(os.getloadavg()[0], 2))
+    return {
+        "what": "kfdqn lint, one process per run, the two checkouts alternating (the order "
+                "swapped every round); CPU = user + system time of the lint process",
+        "before": {"checkout": str(before), "commit": commit_of(before)},
+        "after": {"checkout": str(ROOT), "commit": commit_of(ROOT)},
+        "command": "PYTHONPATH=<checkout> " + " ".join(lint_command()) + " FILE",
+        "file_generated": f"benchmarks/lint_speed.py big_rule_file({n_rules}, seed=0)",
+        "cases": {case: {k: spread(v) for k, v in by.items()} for case, by in timed.items()},
+        "load_average_1min_per_round": loads,
+    }
+
+
 def torch_imported_by_lint(cwd: Path) -> bool:
     probe = (
         "import sys\n"
@@ -112,6 +182,19 @@ def torch_imported_by_lint(cwd: Path) -> bool:
     return out.stdout.strip().endswith("True")
 
 
+def environment(lark_version: str) -> dict:
+    return {
+        # Without cached bytecode every run compiles kfdqn's modules again (an
+        # installed package has its .pyc files): that is part of what is timed.
+        "python_dont_write_bytecode": bool(os.environ.get("PYTHONDONTWRITEBYTECODE")),
+        "python": platform.python_version(),
+        "lark": lark_version,
+        "cpus": os.cpu_count(),
+        "machine": platform.machine(),
+        "when": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=7)
@@ -122,11 +205,23 @@ def main() -> None:
     parser.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "lint_speed.json"
     )
+    parser.add_argument("--interleave", type=Path, metavar="BEFORE_CHECKOUT",
+                        help="compare with this older checkout, runs alternating")  # fmt: skip
+    parser.add_argument("--runs", type=int, default=11, help="rounds of --interleave")
     args = parser.parse_args()
     import lark
 
     with tempfile.TemporaryDirectory() as tmp:
         cwd = Path(tmp)
+        if args.interleave is not None:
+            results = interleave(args.interleave.resolve(), args.runs, args.rules, cwd)
+            results.update(environment(lark.__version__))
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+            print(json.dumps({c: {k: {f: v[f] for f in ("cpu_median_s", "cpu_iqr_s")}
+                                  for k, v in by.items()}
+                              for c, by in results["cases"].items()}, indent=2))  # fmt: skip
+            return
         # One untimed run first: it fills the per-user grammar cache a real user has
         # (with the PYTHONPATH the timed runs use, so an older checkout given through
         # PYTHONPATH has its own grammar's cache filled too).
@@ -159,14 +254,7 @@ def main() -> None:
                 round(load_before[0], 2),
                 round(os.getloadavg()[0], 2),
             ],
-            # Without cached bytecode every run compiles kfdqn's modules again (an
-            # installed package has its .pyc files): that is part of what is timed.
-            "python_dont_write_bytecode": bool(os.environ.get("PYTHONDONTWRITEBYTECODE")),
-            "python": platform.python_version(),
-            "lark": lark.__version__,
-            "cpus": os.cpu_count(),
-            "machine": platform.machine(),
-            "when": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            **environment(lark.__version__),
         }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
