@@ -3,20 +3,13 @@ where ours is worse, and invents nothing for envs that were not run."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "make_results.py"
+from benchmark_scripts import load_benchmark
 
 
 def load_script():
-    spec = importlib.util.spec_from_file_location("make_results", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module      # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("make_results")
 
 
 def run(label, seed, **figures):

@@ -4,14 +4,13 @@ they were. Real training on a tiny budget (one candidate, one seed, 2 episodes).
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from benchmark_scripts import load_benchmark
 
 from kfdqn.agents import build_agent
 from kfdqn.agents.networks import DuelingQNet
@@ -20,16 +19,11 @@ from kfdqn.bench.worker import build_config
 from kfdqn.config import parse_set_options
 from kfdqn.config.algorithms import ALGORITHMS
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "tune_dqn.py"
 ENV = "CartPole-v0"
 
 
 def load_script():
-    spec = importlib.util.spec_from_file_location("tune_dqn", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module      # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("tune_dqn")
 
 
 TUNE = load_script()
