@@ -18,12 +18,16 @@ RAW_FILES = ("test.json", "config.toml", "summary.json", "rules.kfr", "learned.k
 
 
 def pack_run(source: Path, folder: Path) -> None:
-    """Write `source`'s raw data into `folder` (created)."""
+    """Write `source`'s raw data into `folder` (created). A source that is itself
+    packed (a committed raw copy) has its metrics.jsonl.gz copied as it is."""
     folder.mkdir(parents=True, exist_ok=True)
-    with open(source / "metrics.jsonl", "rb") as plain, \
-            open(folder / "metrics.jsonl.gz", "wb") as raw, \
-            gzip.GzipFile(fileobj=raw, mode="wb", mtime=0) as packed:
-        shutil.copyfileobj(plain, packed)
+    if not (source / "metrics.jsonl").exists() and (source / "metrics.jsonl.gz").exists():
+        shutil.copyfile(source / "metrics.jsonl.gz", folder / "metrics.jsonl.gz")
+    else:
+        with open(source / "metrics.jsonl", "rb") as plain, \
+                open(folder / "metrics.jsonl.gz", "wb") as raw, \
+                gzip.GzipFile(fileobj=raw, mode="wb", mtime=0) as packed:
+            shutil.copyfileobj(plain, packed)
     for name in RAW_FILES:
         if (source / name).exists():
             shutil.copyfile(source / name, folder / name)
