@@ -1,51 +1,75 @@
-"""Offline check of the final trials on finished runs (validation seeds only):
-per run, each controller plays K greedy episodes (reset seeds 70000+seed*10+k), the
-best mean is "deployed"; print its test return (the bench's test: seed 10000+seed,
-20 episodes, reset once) beside the leader's (test.json) and each controller's."""
-import json, sys
-from pathlib import Path
-import numpy as np
-from kfdqn.training.evaluate import load_agent
-from kfdqn.envs.lookup import make_env
+"""An offline check of "final greedy trials" on finished KFDQN runs (validation seeds).
 
+Per run: each controller (hybrid, Q, the written rules) plays K greedy episodes from
+the run's final checkpoint (reset seeds 70000 + 10·seed + k, never a training or test
+seed); the controller with the best mean of the first 3 (`win3`) and of all 5
+(`win5`) would be deployed. Beside it, every controller's greedy test return on the
+bench's test (seed 10000 + seed, as many episodes as the run's test.json, reset once)
+and the test of the leader the run deployed. One JSON line per run is appended to
+--out (the committed trials_offline.jsonl came from this script, run with
+PYTHONPATH at commit c65d0a7).
+
+    python trials_offline.py --out trials_offline.jsonl RUN_DIR [RUN_DIR ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from kfdqn.envs.lookup import make_env
+from kfdqn.training.evaluate import load_agent
+
+CONTROLLERS = ("hybrid", "q", "rules")
 K = 5
-def play(env, agent, policy, seeds, cap):
-    out = []
-    for i, s in enumerate(seeds):
-        obs, _ = env.reset(seed=s)
-        total, n, done = 0.0, 0, False
-        while not done:
-            obs, r, term, trunc, _ = env.step(agent.greedy_action(np.asarray(obs, np.float32), policy))
-            total += r; n += 1
-            done = term or trunc or (cap and n >= cap)
-        out.append(total)
-    return out
-def test(env, agent, policy, seed, episodes):
-    out = []
-    for i in range(episodes):
-        obs, _ = env.reset(seed=seed if i == 0 else None)
-        total, done, n = 0.0, False, 0
-        while not done:
-            obs, r, term, trunc, _ = env.step(agent.greedy_action(np.asarray(obs, np.float32), policy))
-            total += r; n += 1; done = term or trunc
-        out.append(total)
-    return float(np.mean(out))
-for run in sys.argv[1:]:
-    run = Path(run)
+
+
+def episode_return(env, agent, policy: str, seed: int | None, cap: int) -> float:
+    """One greedy episode of `policy`; `seed` None continues the env's own stream."""
+    obs, _ = env.reset(seed=seed)
+    total, steps, done = 0.0, 0, False
+    while not done:
+        action = agent.greedy_action(np.asarray(obs, np.float32), policy)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        total += float(reward)
+        steps += 1
+        done = terminated or truncated or bool(cap and steps >= cap)
+    return total
+
+
+def check(run: Path) -> dict:
     config, agent = load_agent(run)
     env = make_env(config.env_id)
-    seed = config.seed
-    tests_n = json.loads((run / "test.json").read_text())["result"]["episodes"]
-    played = {p: play(env, agent, p, [70000 + seed * 10 + k for k in range(K)], config.max_episode_steps)
-              for p in ("hybrid", "q", "rules")}
-    tests = {p: test(env, agent, p, 10000 + seed, tests_n) for p in ("hybrid", "q", "rules")}
-    leader_test = json.loads((run / "test.json").read_text())["result"]["mean_return"]
-    row = {"run": f"{run.parent.parent.name}/{run.name}", "leader": agent.leader, "leader_test": leader_test,
-           "tests": tests, "played": played}
+    test = json.loads((run / "test.json").read_text())["result"]
+    trial_seeds = [70000 + 10 * config.seed + k for k in range(K)]
+    played = {name: [episode_return(env, agent, name, seed, config.max_episode_steps)
+                     for seed in trial_seeds] for name in CONTROLLERS}
+    tests = {name: float(np.mean([
+        episode_return(env, agent, name, 10000 + config.seed if index == 0 else None, 0)
+        for index in range(test["episodes"])])) for name in CONTROLLERS}
+    row = {"run": f"{run.parent.parent.name}/{run.name}", "leader": agent.leader,
+           "leader_test": test["mean_return"], "tests": tests, "played": played}
     for k in (3, 5):
-        trials = {p: np.mean(v[:k]) for p, v in played.items()}
-        row[f"win{k}"] = max(("hybrid", "q", "rules"), key=lambda p: trials[p])
-    print(f"{row['run']}: leader {agent.leader} {leader_test:.1f} | K3 {row['win3']} {tests[row['win3']]:.1f} | K5 {row['win5']} {tests[row['win5']]:.1f} | tests "
-          + " ".join(f"{p}={v:.1f}" for p, v in tests.items()), flush=True)
-    with open("/work/notes/selsim.jsonl", "a") as f:
-        f.write(json.dumps(row) + "\n")
+        means = {name: float(np.mean(values[:k])) for name, values in played.items()}
+        row[f"win{k}"] = max(CONTROLLERS, key=means.__getitem__)  # ties: hybrid, q, rules
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("runs", type=Path, nargs="+")
+    args = parser.parse_args()
+    for run in args.runs:
+        row = check(run)
+        print(f"{row['run']}: leader {row['leader']} {row['leader_test']:.1f} | "
+              f"K3 {row['win3']} {row['tests'][row['win3']]:.1f}", flush=True)
+        with open(args.out, "a", encoding="utf-8") as out:
+            out.write(json.dumps(row) + "\n")
+
+
+if __name__ == "__main__":
+    main()
