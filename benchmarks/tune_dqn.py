@@ -383,6 +383,8 @@ def _combined_report(env_id: str, best: Candidate, final: BenchOutcome, out_dir:
         "overrides": [f"{tuned_label(args.algo)} only ({best.name}): "
                       + ", ".join(best.overrides)],
         "backend": "local", "workers": args.workers, "address": None,
+        # how the tuned runs trained (populations, or one run per process), as their bench
+        "population": bool(final.results["settings"].get("population")),
         "tuned_candidate": best.name, "tuned_overrides": list(best.overrides),
         "classic_runs": sorted({str(Path(r.job.run_dir).parent) for runs in classic.values()
                                 for r in runs}),

@@ -92,6 +92,9 @@ def test_the_report_puts_the_tuned_row_beside_the_classic_rows(tuned):
         ("dqn", 100), ("double-dqn", 100), ("double-dqn-tuned", 0)]
     assert results["settings"]["overrides"] == ["double-dqn-tuned only (paper): "]
     assert "--algo double-dqn" in results["settings"]["command"]
+    # the report says how the tuned runs trained: as populations, the bench's default
+    assert results["settings"]["population"] is True
+    assert "seeds trained as populations" in (out / "results.md").read_text()
     assert "| double-dqn-tuned | 1 |" in (out / "results.md").read_text()
     assert (out / "moving_average.png").read_bytes()[:4] == b"\x89PNG"
     assert not out.with_name(out.name + ".tmp").exists()
