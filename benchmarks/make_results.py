@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from kfdqn.atomic import atomic_write_text
+from kfdqn.config import default_config
 
 ROOT = Path(__file__).resolve().parent
 
@@ -352,7 +353,8 @@ def tuned_section(env_id: str, results: dict, tuning_path: str, figure_path: str
         *table_head(columns),
     ]
     sources = {label: results for label in results["algorithms"]}
-    if main_bench is not None and main_bench["settings"]["episodes"] == s["episodes"]:
+    if main_bench is not None and (_episodes(env_id, main_bench["settings"])
+                                   == _episodes(env_id, s)):
         for label in ("kfdqn", "dqn", algo, "knowledge"):
             if label in main_bench["algorithms"]:
                 sources.setdefault(label, main_bench)
@@ -367,6 +369,11 @@ def tuned_section(env_id: str, results: dict, tuning_path: str, figure_path: str
         lines += [f"![{env_id}: KFDQN against a tuned {name}]({figure_path})", ""]
     lines += [f"All tables and figures: [{report_path}]({report_path})", ""]
     return lines
+
+
+def _episodes(env_id: str, settings: dict) -> int:
+    """The training episodes a bench ran: its `--episodes`, else the env's default."""
+    return settings["episodes"] or default_config(env_id).episodes
 
 
 def default_section(env_id: str, default: dict, main_bench: dict | None, report_path: str,
