@@ -63,6 +63,9 @@ from kfdqn.metrics.presets import MetricSpec, spec_for
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_ALGO = "dqn"
 TEST_EPISODES = {"CartPole-v0": 100, "MountainCar-v0": 500}  # as the classic bench
+BUDGET: dict[str, int | None] = {"--tuning-seeds": 2, "--tuning-first-seed": 100,
+                                 "--seeds": 10, "--episodes": None}
+"""The budget options' defaults: the parser's, and the ones `command_line` leaves out."""
 
 
 @dataclass(frozen=True)
@@ -185,10 +188,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--algo", choices=list(TUNED_ALGOS), default=DEFAULT_ALGO,
                         help="the algo to tune (default: dqn); each gets the same "
                         "candidates, seeds and score")
-    parser.add_argument("--tuning-seeds", type=int, default=2)
-    parser.add_argument("--tuning-first-seed", type=int, default=100)
-    parser.add_argument("--seeds", type=int, default=10, help="reported seeds 0…N-1")
-    parser.add_argument("--episodes", type=int, default=None,
+    parser.add_argument("--tuning-seeds", type=int, default=BUDGET["--tuning-seeds"])
+    parser.add_argument("--tuning-first-seed", type=int,
+                        default=BUDGET["--tuning-first-seed"])
+    parser.add_argument("--seeds", type=int, default=BUDGET["--seeds"],
+                        help="reported seeds 0…N-1")
+    parser.add_argument("--episodes", type=int, default=BUDGET["--episodes"],
                         help="training episodes (default: the env's config, 500)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--runs-root", type=Path, default=REPO / "runs" / "tuned-dqn",
@@ -236,10 +241,8 @@ def command_line(env_id: str, args: argparse.Namespace) -> str:
     parts = ["PYTHONPATH=. .venv/bin/python benchmarks/tune_dqn.py --env", env_id]
     if args.algo != DEFAULT_ALGO:
         parts += ["--algo", args.algo]
-    for option, value, default in (("--tuning-seeds", args.tuning_seeds, 2),
-                                   ("--tuning-first-seed", args.tuning_first_seed, 100),
-                                   ("--seeds", args.seeds, 10),
-                                   ("--episodes", args.episodes, None)):
+    for option, default in BUDGET.items():
+        value = getattr(args, option.removeprefix("--").replace("-", "_"))
         if value != default:
             parts += [option, str(value)]
     return " ".join(parts)
@@ -408,11 +411,11 @@ def _classic_records(env_id: str, args: argparse.Namespace,
     """The classic bench's kfdqn, dqn, `args.algo` and knowledge runs, read from their
     run dirs."""
     if args.classic_root is not None:
-        runs_dir = args.classic_root / env_id / "runs"
-        if not runs_dir.is_dir():
-            raise KfdqnError(f"no classic bench runs in {runs_dir}",
+        classic_runs = args.classic_root / env_id / "runs"
+        if not classic_runs.is_dir():
+            raise KfdqnError(f"no classic bench runs in {classic_runs}",
                              hint="--classic-root takes the classic bench's OUT_ROOT")
-        run_dirs = sorted(runs_dir.iterdir())
+        run_dirs = sorted(classic_runs.iterdir())
     else:
         results_path = REPO / "benchmarks" / "results" / env_id / "results.json"
         if not results_path.exists():
