@@ -55,7 +55,8 @@ def test_set_values_are_typed():
 
 @pytest.mark.parametrize("bad", [["episodes=many"], ["gamma=2"], ["ablations=no-such"],
                                  ["algo=ppo"], ["nonsense=1"], ["gamma"],
-                                 ["knowledge_anchor=-1"], ["knowledge_anchor=nan"]])
+                                 ["knowledge_anchor=-1"], ["knowledge_anchor=nan"],
+                                 ["guided_share=1.5"], ["guided_share=-0.1"]])
 def test_bad_values_are_config_errors(bad):
     with pytest.raises(ConfigError) as caught:
         apply_overrides(default_config("CartPole-v0"), parse_set_options(bad)).validate()

@@ -84,6 +84,18 @@ def test_guided_stage_loss_is_cross_entropy_on_the_knowledge_action():
     assert float(agent.q_loss(batch).detach()) == pytest.approx(float(expected), rel=1e-5)
 
 
+def test_guided_share_caps_stage_1_at_a_share_of_the_training():
+    # 50 guided episodes asked for, 20 episodes of training: a quarter is 5.
+    agent, _ = make_agent(guided_episodes=50, guided_share=0.25, episodes=20)
+    agent.begin_episode(4)
+    assert agent.stage == "guided"
+    agent.begin_episode(5)
+    assert agent.stage == "hybrid"
+    # ep_t alone when it is the shorter, and the paper's uncapped ep_t at share 1
+    assert make_agent(guided_episodes=3, guided_share=0.25, episodes=20)[0].guided_episodes == 3
+    assert make_agent(guided_episodes=50, episodes=20)[0].guided_episodes == 20
+
+
 def test_hybrid_action_is_eq_16():
     # kf = [1, 0] → softmax [0.731, 0.269]; Q = [0, 2] → softmax [0.119, 0.881]
     # h1 = 0.1, h2 = 0.08: [0.0826, 0.0974] → 1;  h1 = 0.4: [0.302, 0.178] → 0

@@ -65,6 +65,18 @@ def test_stopped_then_resumed_equals_uninterrupted(algo, tmp_path, monkeypatch):
     assert log_of(tmp_path / "cut") == log_of(tmp_path / "whole")
 
 
+def test_a_resume_that_trains_longer_keeps_the_first_runs_stage_1(tmp_path):
+    # 8 episodes at guided_share 0.5: stage 1 is episodes 0-3. Resumed to 24 episodes,
+    # the share alone would make it 12 episodes long and send episodes 8-11 back to it.
+    capped = {"guided_episodes": 50, "guided_share": 0.5}
+    train(apply_overrides(config_for("kfdqn", 8), capped), RULES, tmp_path / "run",
+          progress=False)
+    train(apply_overrides(config_for("kfdqn", 24), capped), None, tmp_path / "run",
+          resume=True, progress=False)
+    stages = [record["stage"] for record in log_of(tmp_path / "run")]
+    assert stages == ["guided"] * 4 + ["hybrid"] * 20
+
+
 _CHILD = """
 import sys, torch
 from pathlib import Path

@@ -112,7 +112,10 @@ class KFDQNAgent(DQNAgent):
         self.use_hyas = "no-hyas" not in ablations
         self.use_hyl = "no-hyl" not in ablations
         self.update_knowledge = "no-update" not in ablations
-        self.guided_episodes = 0 if "no-pretrain" in ablations else config.guided_episodes
+        # Fixed at the start: a resumed run that trains longer keeps its stage 1
+        # (`load_state_dict`), as `guided_share` would otherwise lengthen it.
+        self.guided_episodes = (0 if "no-pretrain" in ablations
+                                else config.guided_stage_episodes())
         self.score_scale = float(getattr(knowledge, "score_scale", 1.0))
 
         self.guide = knowledge
@@ -502,6 +505,7 @@ class KFDQNAgent(DQNAgent):
         state = super().state_dict()
         state["guide"] = self.guide.state_dict()
         state["learner"] = self.learner.state_dict()
+        state["guided_episodes"] = self.guided_episodes
         if self.trust is not None:
             state["trust"] = self.trust.state_dict()
         return state
@@ -515,6 +519,9 @@ class KFDQNAgent(DQNAgent):
         super().load_state_dict(state)
         self.guide.load_state_dict(state["guide"])
         self.learner.load_state_dict(state["learner"])
+        # A checkpoint from before guided_share had an uncapped stage 1.
+        uncapped = 0 if "no-pretrain" in self.config.ablations else self.config.guided_episodes
+        self.guided_episodes = state.get("guided_episodes", uncapped)
         self._load_trust(state)
         self._refresh_guide_copies()
 

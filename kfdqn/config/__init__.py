@@ -50,7 +50,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # The project's KFDQN (docs/algorithm.md, "Earning the knowledge").
     "kfdqn": {"trust": "evidence"},
     # The paper's algorithm as published: the hybrid acts in every stage-2 episode.
-    "paper": {"trust": "fixed"},
+    "paper": {"trust": "fixed", "guided_share": 1.0},
 }
 """`--set preset=NAME` sets these keys first; any other key given with it wins."""
 
@@ -138,7 +138,13 @@ class TrainConfig:
 
     guided_episodes: int = 50
     """ep_t: episodes of stage 1, where the knowledge acts alone and Q is pretrained by
-    cross-entropy on the knowledge's actions (eq. 19)."""
+    cross-entropy on the knowledge's actions (eq. 19). `guided_share` may shorten it."""
+
+    guided_share: float = 1.0
+    """The largest share of the training's episodes that stage 1 may take: it lasts
+    min(guided_episodes, ⌊guided_share · episodes⌋) episodes (`guided_stage_episodes`).
+    1 is the paper's (ep_t alone). Stage 1 learns no values, only imitation, so on a
+    short training a fixed ep_t leaves Q few episodes of its own."""
 
     knowledge_sync: int = 10
     """Episodes between syncs θ ← θ⁻ of the guiding knowledge from its learning copy.
@@ -240,6 +246,8 @@ class TrainConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 problems.append(f"{name} must be a positive number")
+        if not (math.isfinite(self.guided_share) and 0 <= self.guided_share <= 1):
+            problems.append("guided_share must be a number from 0 to 1")
         if not (math.isfinite(self.knowledge_anchor) and self.knowledge_anchor >= 0):
             problems.append("knowledge_anchor must be a number ≥ 0")
         # `value < 0` lets NaN through; a NaN or negative hybrid weight or clip norm
@@ -267,6 +275,11 @@ class TrainConfig:
                 hint="fix the value with --set key=value or in the --config file",
             )
         return self
+
+    def guided_stage_episodes(self) -> int:
+        """The length of KFDQN's stage 1: ep_t, capped at `guided_share` of the
+        training's episodes."""
+        return min(self.guided_episodes, math.floor(self.guided_share * self.episodes))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
