@@ -69,7 +69,8 @@ def _distill(capfd, *args) -> tuple[int, str, str]:
 
 def test_distilled_file_lints_clean_keeps_the_users_rules_and_formats(runs, capfd, tmp_path):
     out = tmp_path / "distilled.kfr"
-    code, stdout, err = _distill(capfd, runs["kf"], "--new-inputs", "--out", out, *SMALL)
+    code, stdout, err = _distill(capfd, runs["kf"], "--new-inputs", "--out", out,
+                                 "--consequents", "exported", *SMALL)
     assert code == 0, err
     assert stdout.strip() == str(out)
     text = out.read_text(encoding="utf-8")
@@ -201,6 +202,7 @@ def test_vocabulary_distils_a_dqn_run(runs, capfd, tmp_path):
     ("other-env", 2, "MountainCar-v0"),
     ("wrong-obs-size", 1, "obs[7]"),
     ("json-to-stdout", 2, "--json"),
+    ("bad-consequents", 2, "--consequents"),
 ])
 def test_bad_input_is_a_message_and_an_exit_code(runs, capfd, tmp_path, case, code, words):
     args: list = []
@@ -221,10 +223,52 @@ def test_bad_input_is_a_message_and_an_exit_code(runs, capfd, tmp_path, case, co
         args = [runs["dqn"], "--vocabulary", bad]
     elif case == "json-to-stdout":
         args = [runs["kf"], "--json"]
+    elif case == "bad-consequents":
+        args = [runs["kf"], "--consequents", "learned"]
     got, stdout, err = _distill(capfd, *args, *SMALL)
     assert got == code, err
     assert words in err and "Traceback" not in err
     assert stdout == ""
+
+
+def test_consequents_as_written_keep_the_users_text_and_say_so(runs, capfd, tmp_path):
+    out = tmp_path / "written.kfr"
+    code, stdout, err = _distill(capfd, runs["kf"], "--consequents", "written", "--out", out,
+                                 "--json", *SMALL)
+    assert code == 0, err
+    report = json.loads(stdout)
+    assert report["consequents"]["kept"] == "written"
+    text = out.read_text(encoding="utf-8")
+    # every line of the user's file, in order, untouched (flags and the block inserted)
+    remaining = iter(text.splitlines())
+    assert all(line in remaining for line in PARTIAL.read_text(encoding="utf-8").splitlines())
+    assert "keep their consequents as written" in text
+    assert "consequents as written" in err
+    assert kfdqn.lint(out, "CartPole-v1") == []
+
+
+def test_auto_keeps_the_consequents_that_agree_with_the_agent():
+    from kfdqn.distill.run import _Vocabulary, keep_consequents
+
+    written = loads(PARTIAL.read_text(encoding="utf-8"))
+    swapped = loads((ROOT / "benchmarks" / "knowledge" / "CartPole-v1" / "wrong.kfr")
+                    .read_text(encoding="utf-8"))
+    vocab = _Vocabulary("exported text", swapped, written, "mine.kfr", None,
+                        "written text", swapped)
+    states = np.random.default_rng(0).normal(scale=[1, 1, 0.1, 1], size=(500, 4))
+    states = states.astype(np.float32)
+    compiled = kfdqn.fuzzy.compile_knowledge(written, n_actions=2, obs_dim=4)
+    with torch.no_grad():
+        as_written = compiled.greedy_action(torch.from_numpy(states)).numpy()
+    kept, record = keep_consequents(vocab, "auto", states, as_written, 2, 4)
+    assert (kept.text, kept.tree, record["kept"]) == ("written text", written, "written")
+    assert record["agreement"]["written"] == 1.0 > record["agreement"]["exported"]
+    kept, record = keep_consequents(vocab, "auto", states, 1 - as_written, 2, 4)
+    assert (kept.text, record["kept"]) == ("exported text", "exported")
+    # a tie keeps the export (the file as `kfdqn export` writes it)
+    vocab_same = _Vocabulary("exported text", written, written, "mine.kfr", None,
+                             "written text", written)
+    assert keep_consequents(vocab_same, "auto", states, as_written, 2, 4)[1]["kept"] == "exported"
 
 
 def test_render_keeps_bom_crlf_and_flags_above_the_rule():
@@ -281,7 +325,8 @@ def test_an_action_only_the_export_declares_keeps_the_file_lint_clean(tmp_path, 
     # make the export declare `action action_1 = 1`, which the distilled file keeps
     kfdqn.train(MOUNTAINCAR, "MountainCar-v0", episodes=4, seed=0, out=tmp_path / "mc", **SHORT)
     out = tmp_path / "d.kfr"
-    code, _, err = _distill(capfd, tmp_path / "mc", "--out", out, *SMALL)
+    code, _, err = _distill(capfd, tmp_path / "mc", "--out", out, "--consequents", "exported",
+                            *SMALL)
     assert code == 0, err
     tree = loads(out.read_text(encoding="utf-8"))
     assert "action_1" in {a.name.text for a in tree.actions}

@@ -25,6 +25,15 @@ def _returns_line(report: dict[str, Any]) -> str:
             + ", ".join(parts))
 
 
+def _consequents_line(report: dict[str, Any]) -> list[str]:
+    kept = report["consequents"]["kept"]
+    if kept == "vocabulary":
+        return []
+    agreement = report["consequents"]["agreement"]
+    return [f"your rules keep their consequents as {kept} (they choose the agent's action "
+            f"in {100 * agreement[kept]:.1f} % of the states)"]
+
+
 def _summary(report: dict[str, Any]) -> str:
     fidelity = report["fidelity"]
     rules = report["rules"]
@@ -35,6 +44,7 @@ def _summary(report: dict[str, Any]) -> str:
         f"fidelity on {report['states']['heldout']:,} held-out states: "
         f"{100 * fidelity['distilled']:.1f} % (the file's rules alone "
         f"{100 * fidelity['file_rules']:.1f} %)",
+        *_consequents_line(report),
         _returns_line(report),
     ]
     for flag in report["flagged"]:
@@ -75,15 +85,20 @@ def register(app: typer.Typer) -> None:
         as_json: Annotated[bool, typer.Option(
             "--json", help="Print the report as JSON on stdout (needs --out or --in-place).")
         ] = False,
+        consequents: Annotated[str, typer.Option(
+            "--consequents", help="Your rules keep their consequents as exported, as "
+            "written, or (auto) whichever choose the agent's action in more states.")
+        ] = "auto",
         allow_import: Annotated[bool, typer.Option(
             "--allow-import", help="Trust the run directory: let its config.toml name "
             "module:Class, whose code is then imported and run.")] = False,
     ) -> None:
         """Induce rules from a trained agent's greedy actions, in the vocabulary of the
-        run's `.kfr` file: your rules stay (consequents as exported), rules the agent
-        contradicts get a comment, new rules go into one marked block with their support
-        and agreement. Prints fidelity on held-out states and the greedy returns of the
-        distilled rules alone, the agent and your rules."""
+        run's `.kfr` file: your rules stay (consequents as exported or as written,
+        whichever agree more with the agent), rules the agent contradicts get a comment,
+        new rules go into one marked block with their support and agreement. Prints
+        fidelity on held-out states and the greedy returns of the distilled rules alone,
+        the agent and your rules."""
         from kfdqn.cli.rule_output import rule_text_destination, stdout_exact
         from kfdqn.distill import DistillSettings, distill
         from kfdqn.export.files import write_atomic
@@ -97,7 +112,8 @@ def register(app: typer.Typer) -> None:
                              hint="write the file with --out FILE (or --in-place)")
         settings = DistillSettings(max_rules=max_rules, states=states, max_length=max_length,
                                    new_inputs=new_inputs, episodes=episodes, seed=seed,
-                                   vocabulary=vocabulary, allow_import=allow_import)
+                                   vocabulary=vocabulary, allow_import=allow_import,
+                                   consequents=consequents)
         result = distill(run_dir, settings)
 
         # A vocabulary file is not the run's: no record of its text to check it against.

@@ -1,10 +1,11 @@
 """`distill(run_dir, settings)`: the whole of `kfdqn distill` but the writing.
 
 1. Load the run's greedy policy (`kfdqn.api.load`) and the vocabulary: the run's own
-   rules with the consequents the exporter writes (`kfdqn.export.export_text`), or a
-   `--vocabulary` file checked against the run's env.
+   rules, or a `--vocabulary` file checked against the run's env.
 2. Gather states: the checkpoint's replay buffer and greedy roll-outs of the agent;
-   label each with the agent's greedy action.
+   label each with the agent's greedy action. The run's rules keep the consequents
+   that agree more with those labels: as the exporter writes them
+   (`kfdqn.export.export_text`) or as written (`keep_consequents`).
 3. With `--new-inputs`, add inputs over unread observation values (`suggest`).
 4. Induce rules (`induce.select_rules`); then `dagger_rounds` times roll the distilled
    rules out, label the states they reach with the agent's action, and induce again
@@ -18,7 +19,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +72,12 @@ class DistillSettings:
     """The most of `states` drawn from the replay buffer."""
     vocabulary: Path | None = None
     allow_import: bool = False
+    consequents: str = "auto"
+    """The run's rules keep their consequents "exported", "written", or ("auto") the
+    ones that choose the agent's action in more of the gathered states."""
+
+
+CONSEQUENTS = ("auto", "exported", "written")
 
 
 @dataclass
@@ -92,6 +99,12 @@ class _Vocabulary:
     """The rules as the user wrote them (the run's rules.kfr, or the vocabulary)."""
     name: str
     user_file: Path | None
+    written_text: str
+    """The user's text as written (BOM and line ends kept)."""
+    exported: ast.KnowledgeFile | None
+    """The run's rules with the consequents the exporter writes; None for a vocabulary."""
+    consequents: str = "exported"
+    """Whose consequents `text` and `tree` hold: "exported", "written" or "vocabulary"."""
 
 
 def _env_spaces(env_id: str):
@@ -124,7 +137,7 @@ def _vocabulary(run_dir: Path, algo: str, env_id: str, path: Path | None) -> _Vo
         assert text is not None  # a tree implies the text decoded
         raise_on_errors(path, text, tree,
                         check_spaces_of(tree, text, str(path), _env_spaces(env_id)))
-        return _Vocabulary(raw, tree, tree, str(path), Path(path))
+        return _Vocabulary(raw, tree, tree, str(path), Path(path), raw, None, "vocabulary")
     if algo != "kfdqn":
         raise UsageError(f"{run_dir} trained {algo}, without rules: there is no vocabulary "
                          "to distil into",
@@ -134,7 +147,28 @@ def _vocabulary(run_dir: Path, algo: str, env_id: str, path: Path | None) -> _Vo
     exported = export_text(run.rules_text, run.knowledge, str(run.rules_path))
     written = loads(strip_bom(run.rules_text), str(run.rules_path))
     return _Vocabulary(exported.text, exported.tree, written, str(run.rules_path),
-                       run.source_path)
+                       run.source_path, run.rules_text, exported.tree)
+
+
+def keep_consequents(vocab: _Vocabulary, mode: str, states: np.ndarray, labels: np.ndarray,
+                     n_actions: int, obs_dim: int) -> tuple[_Vocabulary, dict[str, Any]]:
+    """The vocabulary whose rules keep the consequents `mode` names, and the share of
+    `states` where each version's rules choose the agent's action (`labels`). "auto"
+    keeps the written ones only where they agree more: a trained KFDQN may deploy its
+    rules as written (docs/algorithm.md, "Deployment"), and then the learned consequents
+    describe nothing the agent does."""
+    if vocab.exported is None:
+        return vocab, {"kept": "vocabulary"}
+    agreement = {how: float((_rules_action(_compile(tree, n_actions, obs_dim), states)
+                             == labels).mean())
+                 for how, tree in (("exported", vocab.exported), ("written", vocab.written))}
+    kept = mode if mode != "auto" else (
+        "written" if agreement["written"] > agreement["exported"] else "exported")
+    record = {"kept": kept, "agreement": agreement}
+    if kept == "exported":
+        return vocab, record
+    return replace(vocab, text=vocab.written_text, tree=vocab.written,
+                   consequents="written"), record
 
 
 def _with_items(tree: ast.KnowledgeFile, items: list[ast.Item]) -> ast.KnowledgeFile:
@@ -242,12 +276,13 @@ def _thin(states: np.ndarray, limit: int, rng: np.random.Generator) -> np.ndarra
     return states[np.sort(rng.choice(len(states), size=limit, replace=False))]
 
 
-def _contradictions(vocab: _Vocabulary, base, states: np.ndarray, labels: np.ndarray,
-                    min_support: float) -> tuple[list[Flag], list[dict[str, Any]]]:
+def _contradictions(vocab: _Vocabulary, base, exported, states: np.ndarray,
+                    labels: np.ndarray, min_support: float
+                    ) -> tuple[list[Flag], list[dict[str, Any]]]:
     """The user's rules the agent contradicts: over the states where a rule fires
     (weighted by its firing), the agent takes the action the rule prefers in less than
-    half of them, for the rule as written or as the file now says (exported). The
-    comment for each, and its record for the report."""
+    half of them, for the rule as written or as exported. The comment for each, and its
+    record for the report. `exported`: the compiled export, or None."""
     import torch
 
     from kfdqn.dsl.semantics import initial_theta
@@ -255,8 +290,10 @@ def _contradictions(vocab: _Vocabulary, base, states: np.ndarray, labels: np.nda
     n_actions = int(base.theta.shape[0])
     with torch.no_grad():
         firing = base.firing(torch.from_numpy(states)).double().numpy()
-    exported_theta = base.theta.detach().double().numpy()
-    written_theta = np.array(initial_theta(vocab.written, n_actions), dtype=np.float64)
+    versions = [("as written", np.array(initial_theta(vocab.written, n_actions),
+                                        dtype=np.float64))]
+    if exported is not None:
+        versions.append(("as exported", exported.theta.detach().double().numpy()))
     flags: list[Flag] = []
     flagged: list[dict[str, Any]] = []
     action_names = list(base.action_names)
@@ -268,7 +305,7 @@ def _contradictions(vocab: _Vocabulary, base, states: np.ndarray, labels: np.nda
             continue
         shares = np.array([(f * (labels == a)).sum() / total for a in range(n_actions)])
         said = []
-        for how, theta in (("as written", written_theta), ("as exported", exported_theta)):
+        for how, theta in versions:
             column = theta[:, k] if theta.shape[1] > k else None
             if column is None or np.count_nonzero(column == column.max()) != 1:
                 continue  # a rule that prefers no single action cannot be contradicted
@@ -303,6 +340,9 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
     started, started_cpu = time.perf_counter(), time.process_time()
     if settings.max_rules < 1 or settings.states < 100 or settings.max_length < 1:
         raise UsageError("--max-rules must be >= 1, --states >= 100, --max-length >= 1")
+    if settings.consequents not in CONSEQUENTS:
+        raise UsageError(f"--consequents {settings.consequents!r}: not a choice",
+                         hint="one of " + ", ".join(CONSEQUENTS))
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise UsageError(f"{run_dir}: no such run directory",
@@ -332,6 +372,11 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
              if len(s)]
     states = np.concatenate(parts).astype(np.float32)
     labels = label(states)
+    vocab, consequents = keep_consequents(vocab, settings.consequents, states, labels,
+                                          n_actions, obs_dim)
+    favours = _favours(vocab.tree, n_actions, settings.weights)
+    exported = (None if vocab.exported is None
+                else _compile(vocab.exported, n_actions, obs_dim))
 
     suggested: list[ast.Input] = []
     if settings.new_inputs:
@@ -399,7 +444,8 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
         selection = select(states, labels)
     inputs, rules = assemble(selection.chosen)
 
-    flags, flagged = _contradictions(vocab, base, states, labels, settings.min_support)
+    flags, flagged = _contradictions(vocab, base, exported, states, labels,
+                                     settings.min_support)
 
     heldout = rollouts(env_id, agent, settings.heldout_episodes,
                        seed_base("heldout", settings.seed), max_steps).states
@@ -422,6 +468,12 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
         "share",
         "# of them where the agent takes the rule's action.",
     ]
+    if consequents["kept"] != "vocabulary":
+        other = "exported" if consequents["kept"] == "written" else "written"
+        kept, agreement = consequents["kept"], consequents["agreement"]
+        block += [f"# The rules above keep their consequents as {kept}: they choose the "
+                  f"agent's action in {100 * agreement[kept]:.1f} %",
+                  f"# of the states, as {other} in {100 * agreement[other]:.1f} %."]
     if not rules:
         block.append("# No rule over this file's inputs and sets raised the fidelity by "
                      f"{100 * settings.min_gain:g} % or more"
@@ -461,8 +513,8 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
     returns: dict[str, Any] = {}
     policies = [("distilled", _rules_chooser(final)), ("agent", agent),
                 ("written", _rules_chooser(written_module))]
-    if settings.vocabulary is None:
-        policies.append(("exported", _rules_chooser(base)))
+    if exported is not None:
+        policies.append(("exported", _rules_chooser(exported)))
     for key, choose in policies:
         if key == "written" and not vocab.written.rules:
             returns[key] = None
@@ -486,6 +538,7 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
                       for r, c in zip(rules, selection.chosen, strict=True)],
         "new_inputs": [i.name.text for i in inputs],
         "flagged": flagged,
+        "consequents": consequents,
         "states": {"train": int(len(states)), "dagger": dagger_states, "check": int(len(check)),
                    "heldout": int(len(heldout))},
         "fidelity": {"distilled": fidelity, "file_rules": fidelity_file,
