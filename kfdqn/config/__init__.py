@@ -48,7 +48,7 @@ KNOWLEDGE_BOUNDS: tuple[str, ...] = ("terms", "none")
 
 PRESETS: dict[str, dict[str, Any]] = {
     # The project's KFDQN (docs/algorithm.md, "Earning the knowledge").
-    "kfdqn": {"trust": "evidence"},
+    "kfdqn": {"trust": "evidence", "guided_share": 0.1},
     # The paper's algorithm as published: the hybrid acts in every stage-2 episode.
     "paper": {"trust": "fixed", "guided_share": 1.0},
 }
@@ -140,11 +140,13 @@ class TrainConfig:
     """ep_t: episodes of stage 1, where the knowledge acts alone and Q is pretrained by
     cross-entropy on the knowledge's actions (eq. 19). `guided_share` may shorten it."""
 
-    guided_share: float = 1.0
+    guided_share: float = 0.1
     """The largest share of the training's episodes that stage 1 may take: it lasts
     min(guided_episodes, ⌊guided_share · episodes⌋) episodes (`guided_stage_episodes`).
-    1 is the paper's (ep_t alone). Stage 1 learns no values, only imitation, so on a
-    short training a fixed ep_t leaves Q few episodes of its own."""
+    Stage 1 learns no values, only imitation, so on a short training a fixed ep_t
+    leaves Q few episodes of its own. 0.1 was chosen on validation seeds
+    (docs/algorithm.md, "A guided stage in proportion"); 1 is the paper's (ep_t alone,
+    `preset = "paper"`). From 500 episodes on, ep_t = 50 is the shorter."""
 
     knowledge_sync: int = 10
     """Episodes between syncs θ ← θ⁻ of the guiding knowledge from its learning copy.
