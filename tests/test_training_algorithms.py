@@ -26,6 +26,7 @@ def small_config(algo: str, episodes: int = 8, **changes):
     config.max_episode_steps = 40  # short episodes keep the test fast
     config.learning_starts = 64
     config.guided_episodes = 3
+    config.guided_share = 1.0  # stage 1 of exactly guided_episodes, however short the run
     config.knowledge_sync = 2
     config.checkpoint_every = 4
     for key, value in changes.items():

@@ -93,7 +93,11 @@ def test_guided_share_caps_stage_1_at_a_share_of_the_training():
     assert agent.stage == "hybrid"
     # ep_t alone when it is the shorter, and the paper's uncapped ep_t at share 1
     assert make_agent(guided_episodes=3, guided_share=0.25, episodes=20)[0].guided_episodes == 3
-    assert make_agent(guided_episodes=50, episodes=20)[0].guided_episodes == 20
+    assert make_agent(guided_episodes=50, guided_share=1, episodes=20)[0].guided_episodes == 20
+    assert make_agent(preset="paper", episodes=20)[0].guided_episodes == 20
+    # the default: a tenth of a short training, the paper's ep_t from 500 episodes on
+    assert [make_agent(episodes=n)[0].guided_episodes for n in (20, 300, 500, 1000)] == \
+        [2, 30, 50, 50]
 
 
 def test_hybrid_action_is_eq_16():
