@@ -11,6 +11,7 @@ interpolation) over the seeds; each target is stated as met or not with its figu
 from __future__ import annotations
 
 import argparse
+import collections
 import gzip
 import json
 import statistics
@@ -54,6 +55,9 @@ def _seed_row(directory: Path, mode: str) -> dict[str, Any] | None:
         "agent": returns["agent"]["mean"],
         "written": returns["written"]["mean"] if returns.get("written") else None,
         "exported": returns["exported"]["mean"] if returns.get("exported") else None,
+        # which consequents the user's rules kept (reports from before --consequents: the
+        # export, always)
+        "consequents": report.get("consequents", {}).get("kept", "exported"),
         "distilled_success": played["summary"]["success_rate"] if played else None,
         "written_success": (returns["written"] or {}).get("success_rate"),
         "seconds": report["seconds"],
@@ -152,9 +156,10 @@ def main() -> None:
              f"Seeds {', '.join(seeds)}; medians with the interquartile range in brackets. "
              "`benchmarks/distill.sh` made every figure; `raw.json` holds them per seed.", "",
              "| case | vocabulary | rules alone: distilled | agent | rules as written | "
+             "rules as exported | consequents kept | "
              "fidelity (held-out) | rules in file | flagged rules | "
              "distill s: wall (max), CPU (max) | lint clean, fmt round trip |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for case in args.cases:
         raw["cases"][case] = {}
         for mode, label in MODES.items():
@@ -170,9 +175,12 @@ def main() -> None:
 
             flagged = [len(r["flagged"]) for r in got]
             checks = sum(r["lint_clean"] and r["fmt_round_trip"] for r in got)
+            kept = ", ".join(f"{how} {n}" for how, n in sorted(
+                collections.Counter(r["consequents"] for r in got).items()))
             lines.append(
                 f"| {case} | {label} | {_median_iqr(values('distilled_alone'))} | "
                 f"{_median_iqr(values('agent'))} | {_median_iqr(values('written'))} | "
+                f"{_median_iqr(values('exported'))} | {kept} | "
                 f"{_pct(values('fidelity'))} | {_median_iqr(values('rules_total'))} | "
                 f"{statistics.median(flagged):g} (min {min(flagged)}) | "
                 f"{_median_max(values('seconds'))}, {_median_max(values('cpu_seconds'))} | "
