@@ -103,8 +103,6 @@ class _Vocabulary:
     """The user's text as written (BOM and line ends kept)."""
     exported: ast.KnowledgeFile | None
     """The run's rules with the consequents the exporter writes; None for a vocabulary."""
-    consequents: str = "exported"
-    """Whose consequents `text` and `tree` hold: "exported", "written" or "vocabulary"."""
 
 
 def _env_spaces(env_id: str):
@@ -137,7 +135,7 @@ def _vocabulary(run_dir: Path, algo: str, env_id: str, path: Path | None) -> _Vo
         assert text is not None  # a tree implies the text decoded
         raise_on_errors(path, text, tree,
                         check_spaces_of(tree, text, str(path), _env_spaces(env_id)))
-        return _Vocabulary(raw, tree, tree, str(path), Path(path), raw, None, "vocabulary")
+        return _Vocabulary(raw, tree, tree, str(path), Path(path), raw, None)
     if algo != "kfdqn":
         raise UsageError(f"{run_dir} trained {algo}, without rules: there is no vocabulary "
                          "to distil into",
@@ -167,8 +165,7 @@ def keep_consequents(vocab: _Vocabulary, mode: str, states: np.ndarray, labels: 
     record = {"kept": kept, "agreement": agreement}
     if kept == "exported":
         return vocab, record
-    return replace(vocab, text=vocab.written_text, tree=vocab.written,
-                   consequents="written"), record
+    return replace(vocab, text=vocab.written_text, tree=vocab.written), record
 
 
 def _with_items(tree: ast.KnowledgeFile, items: list[ast.Item]) -> ast.KnowledgeFile:
@@ -374,6 +371,7 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
     labels = label(states)
     vocab, consequents = keep_consequents(vocab, settings.consequents, states, labels,
                                           n_actions, obs_dim)
+    # Again for the version kept: the export may declare an action the file did not.
     favours = _favours(vocab.tree, n_actions, settings.weights)
     exported = (None if vocab.exported is None
                 else _compile(vocab.exported, n_actions, obs_dim))
