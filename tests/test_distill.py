@@ -258,17 +258,21 @@ def test_auto_keeps_the_consequents_that_agree_with_the_agent():
     states = np.random.default_rng(0).normal(scale=[1, 1, 0.1, 1], size=(500, 4))
     states = states.astype(np.float32)
     compiled = kfdqn.fuzzy.compile_knowledge(written, n_actions=2, obs_dim=4)
+    compiled_swapped = kfdqn.fuzzy.compile_knowledge(swapped, n_actions=2, obs_dim=4)
     with torch.no_grad():
         as_written = compiled.greedy_action(torch.from_numpy(states)).numpy()
-    kept, record = keep_consequents(vocab, "auto", states, as_written, 2, 4)
+    kept, record = keep_consequents(vocab, "auto", compiled_swapped, compiled, states,
+                                    as_written)
     assert (kept.text, kept.tree, record["kept"]) == ("written text", written, "written")
     assert record["agreement"]["written"] == 1.0 > record["agreement"]["exported"]
-    kept, record = keep_consequents(vocab, "auto", states, 1 - as_written, 2, 4)
+    kept, record = keep_consequents(vocab, "auto", compiled_swapped, compiled, states,
+                                    1 - as_written)
     assert (kept.text, record["kept"]) == ("exported text", "exported")
     # a tie keeps the export (the file as `kfdqn export` writes it)
     vocab_same = _Vocabulary("exported text", written, written, "mine.kfr", None,
                              "written text", written)
-    assert keep_consequents(vocab_same, "auto", states, as_written, 2, 4)[1]["kept"] == "exported"
+    tie = keep_consequents(vocab_same, "auto", compiled, compiled, states, as_written)
+    assert tie[1]["kept"] == "exported"
 
 
 def test_render_keeps_bom_crlf_and_flags_above_the_rule():

@@ -148,18 +148,18 @@ def _vocabulary(run_dir: Path, algo: str, env_id: str, path: Path | None) -> _Vo
                        run.source_path, run.rules_text, exported.tree)
 
 
-def keep_consequents(vocab: _Vocabulary, mode: str, states: np.ndarray, labels: np.ndarray,
-                     n_actions: int, obs_dim: int) -> tuple[_Vocabulary, dict[str, Any]]:
+def keep_consequents(vocab: _Vocabulary, mode: str, exported, written, states: np.ndarray,
+                     labels: np.ndarray) -> tuple[_Vocabulary, dict[str, Any]]:
     """The vocabulary whose rules keep the consequents `mode` names, and the share of
-    `states` where each version's rules choose the agent's action (`labels`). "auto"
-    keeps the written ones only where they agree more: a trained KFDQN may deploy its
-    rules as written (docs/algorithm.md, "Deployment"), and then the learned consequents
-    describe nothing the agent does."""
-    if vocab.exported is None:
+    `states` where each version's rules (`exported` and `written`, compiled; `exported`
+    None for a vocabulary file) choose the agent's action (`labels`). "auto" keeps the
+    written ones only where they agree more: a trained KFDQN may deploy its rules as
+    written (docs/algorithm.md, "Deployment"), and then the learned consequents describe
+    nothing the agent does."""
+    if exported is None:
         return vocab, {"kept": "vocabulary"}
-    agreement = {how: float((_rules_action(_compile(tree, n_actions, obs_dim), states)
-                             == labels).mean())
-                 for how, tree in (("exported", vocab.exported), ("written", vocab.written))}
+    agreement = {how: float((_rules_action(module, states) == labels).mean())
+                 for how, module in (("exported", exported), ("written", written))}
     kept = mode if mode != "auto" else (
         "written" if agreement["written"] > agreement["exported"] else "exported")
     record = {"kept": kept, "agreement": agreement}
@@ -369,12 +369,16 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
              if len(s)]
     states = np.concatenate(parts).astype(np.float32)
     labels = label(states)
-    vocab, consequents = keep_consequents(vocab, settings.consequents, states, labels,
-                                          n_actions, obs_dim)
-    # Again for the version kept: the export may declare an action the file did not.
-    favours = _favours(vocab.tree, n_actions, settings.weights)
+    # Each version of the user's rules compiled once: the base of the induction is one
+    # of them, the other is played for the report.
     exported = (None if vocab.exported is None
                 else _compile(vocab.exported, n_actions, obs_dim))
+    written_module = _compile(vocab.written, n_actions, obs_dim)
+    vocab, consequents = keep_consequents(vocab, settings.consequents, exported,
+                                          written_module, states, labels)
+    base = exported if consequents["kept"] == "exported" else written_module
+    # Again for the version kept: the export may declare an action the file did not.
+    favours = _favours(vocab.tree, n_actions, settings.weights)
 
     suggested: list[ast.Input] = []
     if settings.new_inputs:
@@ -382,7 +386,6 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
                                    settings.new_input_sets)
     words = _compile(_with_items(vocab.tree, list(suggested)), n_actions, obs_dim)
     set_keys = list(words.set_names)
-    base = _compile(vocab.tree, n_actions, obs_dim)
     exclude = {c for c in (_plain_conditions(r.antecedent) for r in vocab.tree.rules) if c}
     required = {i.name.text: [s.name.text for s in i.sets] for i in suggested}
     must_read: frozenset[str] = frozenset()
@@ -450,7 +453,6 @@ def distill(run_dir: Path, settings: DistillSettings) -> DistillResult:
     heldout_labels = label(heldout)
     final_tree = _with_items(vocab.tree, [*inputs, *rules])
     final = _compile(final_tree, n_actions, obs_dim)
-    written_module = _compile(vocab.written, n_actions, obs_dim)
     fidelity = float((_rules_action(final, heldout) == heldout_labels).mean())
     fidelity_file = float((_rules_action(base, heldout) == heldout_labels).mean())
     fidelity_written = float((_rules_action(written_module, heldout) == heldout_labels).mean())
